@@ -1,0 +1,40 @@
+//! # vdt: the virtual diameter tape
+//!
+//! Measures cross-sections of stems and branches from laser-scan points the
+//! way a diameter tape does, by physics rather than by fitting a shape
+//! (Wang et al., the paper this crate implements). Every point of a slice
+//! becomes a small solid disc in a 2D rapier2d world; a detector disc,
+//! released outside, flies straight and bounces off at random; the region it
+//! never touches is the cross-section, whatever its shape.
+//!
+//! The stages, one module each: [`slice`] (checked, centred input), [`tape`]
+//! (the physics and the footprint raster), [`measurement`] (regions, contours
+//! and diameters of the raw outcome), [`batch`] (thousands of slices in
+//! parallel). All lengths are metres.
+//!
+//! ```
+//! use vdt::{measure_slice, TapeParams};
+//! // An ellipse of semi-axes 0.2 m and 0.1 m, sampled every ~0.6 mm.
+//! let xy: Vec<[f64; 2]> = (0..1500)
+//!     .map(|i| {
+//!         let t = i as f64 / 1500.0 * std::f64::consts::TAU;
+//!         [0.2 * t.cos(), 0.1 * t.sin()]
+//!     })
+//!     .collect();
+//! let m = measure_slice(&xy, &TapeParams::default()).unwrap();
+//! let area = m.main().unwrap().area;
+//! assert!((area - std::f64::consts::PI * 0.2 * 0.1).abs() < 0.005 * area);
+//! ```
+
+pub mod batch;
+pub mod error;
+pub mod geometry;
+pub mod measurement;
+pub mod slice;
+pub mod tape;
+
+pub use batch::measure_slices;
+pub use error::{Result, VdtError};
+pub use measurement::{measure_slice, Region, SliceMeasurement};
+pub use slice::Slice;
+pub use tape::{Method, Resolved, TapeParams, TapeRun};

@@ -1,0 +1,81 @@
+//! Sub-cell contours of a labelled region by marching squares.
+//!
+//! The squares are those between four neighbouring cell centres. Where a
+//! square's edge joins a cell of the region to one outside it, the contour
+//! crosses that edge where the footprint's distance field crosses zero,
+//! found by linear interpolation; since the field is a true distance near
+//! the edge, the crossing is exact to a small fraction of a cell. A square
+//! whose two diagonal corners alone are in the region is read as two
+//! separate corners, as the region is 4-connected.
+
+use std::collections::HashMap;
+
+use crate::tape::raster::Raster;
+
+/// The closed loops bounding region `id` of `label`, each oriented with the
+/// region on its left: outer boundaries counter-clockwise, holes clockwise.
+pub fn loops(raster: &Raster, label: &[u32], id: u32, bbox: [usize; 4]) -> Vec<Vec<[f64; 2]>> {
+    let nx = raster.nx;
+    let inside = |i: usize, j: usize| label[j * nx + i] == id;
+    // Crossing on the grid edge between cell k and its right (h) or upper (v) neighbour.
+    let crossing = |i: usize, j: usize, vertical: bool| -> [f64; 2] {
+        let (i2, j2) = if vertical { (i, j + 1) } else { (i + 1, j) };
+        let (fa, fb) = (raster.field[j * nx + i] as f64, raster.field[j2 * nx + i2] as f64);
+        let (pa, pb) = (raster.centre(i, j), raster.centre(i2, j2));
+        // One side is inside (positive distance), the other touched (<= 0).
+        let t = if fa.is_finite() && fb.is_finite() && fa != fb { (fa / (fa - fb)).clamp(0.0, 1.0) } else { 0.5 };
+        [pa[0] + t * (pb[0] - pa[0]), pa[1] + t * (pb[1] - pa[1])]
+    };
+    let key = |i: usize, j: usize, vertical: bool| ((j * nx + i) as u64) << 1 | vertical as u64;
+
+    // Every region cell lies strictly inside the raster, so squares from
+    // (imin - 1, jmin - 1) to (imax, jmax) exist and enclose it.
+    let mut next: HashMap<u64, u64> = HashMap::new();
+    let mut point: HashMap<u64, [f64; 2]> = HashMap::new();
+    for j in bbox[1] - 1..=bbox[3] {
+        for i in bbox[0] - 1..=bbox[2] {
+            // Corners counter-clockwise: (i,j) (i+1,j) (i+1,j+1) (i,j+1).
+            let corner = [inside(i, j), inside(i + 1, j), inside(i + 1, j + 1), inside(i, j + 1)];
+            // Edge e runs from corner e to corner e + 1.
+            let edge = [(i, j, false), (i + 1, j, true), (i, j + 1, false), (i, j, true)];
+            if corner.iter().all(|&c| c) || corner.iter().all(|&c| !c) {
+                continue;
+            }
+            for s in 0..4 {
+                // A run of inside corners starting at s (its predecessor outside).
+                if !corner[s] || corner[(s + 3) % 4] {
+                    continue;
+                }
+                let mut e = s;
+                while corner[(e + 1) % 4] {
+                    e = (e + 1) % 4;
+                }
+                // With the region on the left, the contour enters through the
+                // edge after the run and leaves through the edge before it.
+                let (a, b) = (edge[e], edge[(s + 3) % 4]);
+                let (ka, kb) = (key(a.0, a.1, a.2), key(b.0, b.1, b.2));
+                point.entry(ka).or_insert_with(|| crossing(a.0, a.1, a.2));
+                point.entry(kb).or_insert_with(|| crossing(b.0, b.1, b.2));
+                next.insert(ka, kb);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    let mut keys: Vec<u64> = next.keys().copied().collect();
+    keys.sort_unstable(); // deterministic loop order
+    for k0 in keys {
+        if !next.contains_key(&k0) {
+            continue;
+        }
+        let mut poly = Vec::new();
+        let mut k = k0;
+        while let Some(n) = next.remove(&k) {
+            poly.push(point[&k]);
+            k = n;
+        }
+        if poly.len() >= 3 {
+            out.push(poly);
+        }
+    }
+    out
+}

@@ -1,0 +1,218 @@
+//! The footprint raster: where the detector has been, as a distance field.
+//!
+//! Each cell stores the signed distance from its centre to the edge of the
+//! footprint (negative inside, positive outside, `+inf` far away), exact within
+//! a band of [`BAND_CELLS`] cells around the edge. A plain touched/untouched
+//! bitmap would only give the outline to a cell; with the distance the
+//! contour of the untouched region is found to a small fraction of a cell by
+//! interpolating where the field crosses zero.
+
+use crate::error::{Result, VdtError};
+
+/// Width, in cells, of the band outside the footprint where the distance is exact.
+pub const BAND_CELLS: f64 = 2.0;
+
+/// A square-celled raster over the virtual space, in the slice's centred
+/// coordinates (metres). Cell `(i, j)` covers
+/// `[x0 + i c, x0 + (i + 1) c] x [y0 + j c, y0 + (j + 1) c]` and is stored at
+/// `j * nx + i` (rows of constant `y`).
+#[derive(Debug, Clone)]
+pub struct Raster {
+    /// Cells along x.
+    pub nx: usize,
+    /// Cells along y.
+    pub ny: usize,
+    /// Lower-left corner `(x0, y0)`.
+    pub origin: [f64; 2],
+    /// Cell size.
+    pub cell: f64,
+    /// Signed distance to the footprint's edge, per cell.
+    pub field: Vec<f32>,
+}
+
+impl Raster {
+    /// A raster covering `bbox` grown by `margin` on every side, all untouched.
+    pub fn new(bbox: [f64; 4], margin: f64, cell: f64, max_cells: u64) -> Result<Self> {
+        let w = bbox[2] - bbox[0] + 2.0 * margin;
+        let h = bbox[3] - bbox[1] + 2.0 * margin;
+        let nx = (w / cell).ceil().max(1.0);
+        let ny = (h / cell).ceil().max(1.0);
+        let cells = nx * ny;
+        if cells > max_cells as f64 {
+            return Err(VdtError::RasterTooLarge {
+                cells: cells as u64,
+                cap: max_cells,
+                cell,
+                extent: (w, h),
+            });
+        }
+        let (nx, ny) = (nx as usize, ny as usize);
+        // Centre the grid on the bounding box so the rounding up is shared by both sides.
+        let origin = [
+            (bbox[0] + bbox[2]) * 0.5 - nx as f64 * cell * 0.5,
+            (bbox[1] + bbox[3]) * 0.5 - ny as f64 * cell * 0.5,
+        ];
+        Ok(Raster { nx, ny, origin, cell, field: vec![f32::INFINITY; nx * ny] })
+    }
+
+    /// The walls of the virtual space: `[xmin, ymin, xmax, ymax]`, the raster's edges.
+    pub fn bounds(&self) -> [f64; 4] {
+        [
+            self.origin[0],
+            self.origin[1],
+            self.origin[0] + self.nx as f64 * self.cell,
+            self.origin[1] + self.ny as f64 * self.cell,
+        ]
+    }
+
+    /// Centre of cell `(i, j)`.
+    #[inline]
+    pub fn centre(&self, i: usize, j: usize) -> [f64; 2] {
+        [
+            self.origin[0] + (i as f64 + 0.5) * self.cell,
+            self.origin[1] + (j as f64 + 0.5) * self.cell,
+        ]
+    }
+
+    /// The cell containing `p`, if it lies on the raster.
+    pub fn cell_of(&self, p: [f64; 2]) -> Option<(usize, usize)> {
+        let fi = ((p[0] - self.origin[0]) / self.cell).floor();
+        let fj = ((p[1] - self.origin[1]) / self.cell).floor();
+        if fi < 0.0 || fj < 0.0 || fi >= self.nx as f64 || fj >= self.ny as f64 {
+            None
+        } else {
+            Some((fi as usize, fj as usize))
+        }
+    }
+
+    /// Marks the capsule swept by a disc of radius `radius` moving from `a` to
+    /// `b` (a disc when `a == b`). `on_touch(k)` is called for every cell `k`
+    /// that this stamp turns from untouched to touched.
+    pub fn stamp(&mut self, a: [f64; 2], b: [f64; 2], radius: f64, mut on_touch: impl FnMut(usize)) {
+        let c = self.cell;
+        let outer = radius + BAND_CELLS * c;
+        let d = [b[0] - a[0], b[1] - a[1]];
+        let len2 = d[0] * d[0] + d[1] * d[1];
+        let len = len2.sqrt();
+        let inv_len2 = if len2 > 0.0 { 1.0 / len2 } else { 0.0 };
+        let jlo = ((a[1].min(b[1]) - outer - self.origin[1]) / c - 0.5).ceil().max(0.0) as usize;
+        let jhi = ((a[1].max(b[1]) + outer - self.origin[1]) / c - 0.5).floor();
+        if jhi < 0.0 {
+            return;
+        }
+        let jhi = (jhi as usize).min(self.ny.saturating_sub(1));
+        for j in jlo..=jhi {
+            let y = self.origin[1] + (j as f64 + 0.5) * c;
+            let Some((lo, hi)) = capsule_row(a, b, d, len, outer, y) else { continue };
+            let ilo = ((lo - self.origin[0]) / c - 0.5).ceil().max(0.0) as usize;
+            let ihi = ((hi - self.origin[0]) / c - 0.5).floor();
+            if ihi < 0.0 {
+                continue;
+            }
+            let ihi = (ihi as usize).min(self.nx - 1);
+            let row = j * self.nx;
+            let py = y - a[1];
+            for i in ilo..=ihi {
+                let px = self.origin[0] + (i as f64 + 0.5) * c - a[0];
+                let t = ((px * d[0] + py * d[1]) * inv_len2).clamp(0.0, 1.0);
+                let (qx, qy) = (px - t * d[0], py - t * d[1]);
+                let v = ((qx * qx + qy * qy).sqrt() - radius) as f32;
+                let k = row + i;
+                let old = self.field[k];
+                if v < old {
+                    if old > 0.0 && v <= 0.0 {
+                        on_touch(k);
+                    }
+                    self.field[k] = v;
+                }
+            }
+        }
+    }
+
+    /// Touched (inside the footprint) cells as a boolean mask, row-major.
+    pub fn touched(&self) -> Vec<bool> {
+        self.field.iter().map(|&v| v <= 0.0).collect()
+    }
+}
+
+/// The x-interval where the horizontal line at `y` meets the capsule of
+/// radius `outer` around segment `a`-`b` (`d = b - a`, `len = |d|`).
+fn capsule_row(a: [f64; 2], b: [f64; 2], d: [f64; 2], len: f64, outer: f64, y: f64) -> Option<(f64, f64)> {
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    for e in [a, b] {
+        let dy = y - e[1];
+        let s = outer * outer - dy * dy;
+        if s >= 0.0 {
+            let h = s.sqrt();
+            lo = lo.min(e[0] - h);
+            hi = hi.max(e[0] + h);
+        }
+    }
+    if len > 0.0 {
+        // The band between the end circles: 0 <= t <= len and |n| <= outer, both
+        // linear in x along the row (t along the segment, n across it).
+        let (ux, uy) = (d[0] / len, d[1] / len);
+        let py = y - a[1];
+        let mut blo = f64::NEG_INFINITY;
+        let mut bhi = f64::INFINITY;
+        let mut clip = |slope: f64, offset: f64, min: f64, max: f64| {
+            // min <= slope * px + offset <= max, px = x - a.x
+            if slope.abs() < 1e-300 {
+                if offset < min || offset > max {
+                    blo = f64::INFINITY;
+                    bhi = f64::NEG_INFINITY;
+                }
+            } else {
+                let (p, q) = ((min - offset) / slope, (max - offset) / slope);
+                blo = blo.max(p.min(q));
+                bhi = bhi.min(p.max(q));
+            }
+        };
+        clip(ux, py * uy, 0.0, len);
+        clip(-uy, py * ux, -outer, outer);
+        if blo <= bhi {
+            lo = lo.min(blo + a[0]);
+            hi = hi.max(bhi + a[0]);
+        }
+    }
+    (lo <= hi).then_some((lo, hi))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stamp_covers_exactly_the_capsule() {
+        let mut r = Raster::new([-0.1, -0.1, 0.1, 0.1], 0.02, 0.001, 1 << 20).unwrap();
+        let (a, b, rad) = ([-0.0503, -0.0311], [0.0437, 0.0612], 0.01);
+        let mut n = 0;
+        r.stamp(a, b, rad, |_| n += 1);
+        let mut expected = 0;
+        for j in 0..r.ny {
+            for i in 0..r.nx {
+                let p = r.centre(i, j);
+                let d = [b[0] - a[0], b[1] - a[1]];
+                let t = (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / (d[0] * d[0] + d[1] * d[1]))
+                    .clamp(0.0, 1.0);
+                let dist = ((p[0] - a[0] - t * d[0]).powi(2) + (p[1] - a[1] - t * d[1]).powi(2)).sqrt();
+                let v = r.field[j * r.nx + i];
+                if dist <= rad {
+                    expected += 1;
+                    assert!(v <= 0.0);
+                }
+                if dist <= rad + BAND_CELLS * r.cell {
+                    assert!((v as f64 - (dist - rad)).abs() < 1e-6, "{v} vs {}", dist - rad);
+                } else {
+                    assert!(v.is_infinite());
+                }
+            }
+        }
+        assert_eq!(n, expected);
+        // Capsule area = 2 rad L + pi rad^2, in cells.
+        let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+        let area = 2.0 * rad * len + std::f64::consts::PI * rad * rad;
+        assert!(((n as f64) * 1e-6 - area).abs() < 0.01 * area, "{n} cells vs {area}");
+    }
+}
