@@ -1,0 +1,27 @@
+"""vdt: the virtual diameter tape.
+
+Measures cross-sections of stems and branches from laser-scan points the way
+a diameter tape does: by physics, not by fitting a shape. Every point of a
+slice becomes a small solid disc in a 2D rapier2d world, a detector disc
+bounces around them, and the region it never touches is the cross-section,
+whatever its shape. All lengths are metres.
+
+>>> import numpy as np, vdt
+>>> t = np.linspace(0, 2 * np.pi, 1500, endpoint=False)
+>>> m = vdt.measure_slice(np.c_[0.2 * np.cos(t), 0.1 * np.sin(t)])
+>>> m.closed
+True
+"""
+
+from ._core import __version__
+from .measurement import Region, SliceMeasurement, TapeDiagnostics
+from .tape import measure_slice, measure_slices
+
+__all__ = [
+    "Region",
+    "SliceMeasurement",
+    "TapeDiagnostics",
+    "__version__",
+    "measure_slice",
+    "measure_slices",
+]

@@ -1,0 +1,40 @@
+"""Type stubs of the compiled extension ``vdt._core`` (see ``src/`` in the repository).
+
+Use the documented wrappers in :mod:`vdt` rather than these functions directly.
+"""
+
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+MAX_EXTENT_M: float
+
+def measure_slices(
+    points: npt.NDArray[np.float64],
+    offsets: npt.NDArray[np.int64],
+    *,
+    method: str = "walk",
+    detector_radius: float | None = None,
+    point_radius: float = 0.0005,
+    cell: float | None = None,
+    margin: float | None = None,
+    seed: int = 0,
+    tol: float = 1e-4,
+    window: int = 1000,
+    max_bounces: int = 200_000,
+    max_cells: int = 67_108_864,
+    closed_min_fraction: float = 0.5,
+    keep_footprint: bool = True,
+    threads: int = 0,
+) -> list[dict[str, Any] | Exception]:
+    """Measure the slices ``points[offsets[k]:offsets[k+1]]`` (metres).
+
+    ``points`` must be C-contiguous float64 of shape (n, 2) and ``offsets``
+    int64 of shape (n_slices + 1,), else ``TypeError``. Returns, per slice in
+    input order, a dict of raw results or the exception that slice raised.
+    """
+
+def convex_hull(points: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """Convex hull of C-contiguous float64 ``(n, 2)`` points, counter-clockwise, ``(h, 2)``."""

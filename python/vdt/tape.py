@@ -1,0 +1,244 @@
+"""The virtual diameter tape on slices: :func:`measure_slice` and :func:`measure_slices`.
+
+A slice is the 2D points (x, y in metres) of one cross-section of a stem or
+branch. Each point becomes a solid disc of radius ``point_radius``; a detector
+disc of radius ``detector_radius`` is released outside, flies straight and
+bounces to a random heading at every collision (``method="walk"``, the paper's
+procedure), or the place where that bouncing converges is computed directly
+(``method="limit"``). The region the detector never touched is the
+cross-section.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Sequence
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from . import _core
+from .measurement import SliceMeasurement
+
+__all__ = ["measure_slice", "measure_slices"]
+
+Method = Literal["walk", "limit"]
+
+
+def _as_points(xy: Any, what: str = "xy") -> npt.NDArray[np.float64]:
+    """Float64, C-contiguous ``(n, 2)`` points, or a clear error."""
+    arr = np.asarray(xy)
+    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        raise TypeError(
+            f"{what} must hold real numbers (x, y in metres), got dtype {arr.dtype}; "
+            f"pass a float array of shape (n, 2)"
+        )
+    if arr.ndim != 2 or arr.shape[1] not in (2, 3):
+        raise ValueError(
+            f"{what} must have shape (n, 2) with x, y in metres (a third column, z, is ignored), "
+            f"got shape {arr.shape}"
+        )
+    return np.ascontiguousarray(arr[:, :2], dtype=np.float64)
+
+
+def _options(**kw: Any) -> dict[str, Any]:
+    method = kw["method"]
+    if method not in ("walk", "limit"):
+        raise ValueError(f'method must be "walk" or "limit", got {method!r}')
+    if kw.get("seed") is not None and (not isinstance(kw["seed"], (int, np.integer)) or kw["seed"] < 0):
+        raise ValueError(f"seed must be a non-negative integer, got {kw['seed']!r}")
+    return kw
+
+
+def measure_slice(
+    xy: npt.ArrayLike,
+    *,
+    detector_radius: float | None = None,
+    cell: float | None = None,
+    method: Method = "walk",
+    seed: int = 0,
+    tol: float = 1e-4,
+    window: int = 1000,
+    max_bounces: int = 200_000,
+    point_radius: float = 0.0005,
+    margin: float | None = None,
+    max_cells: int = 64 * 1024 * 1024,
+    closed_min_fraction: float = 0.5,
+    keep_footprint: bool = True,
+) -> SliceMeasurement:
+    """Measures one slice with the virtual diameter tape.
+
+    Args:
+        xy: Points of the slice, shape ``(n, 2)``, x and y in metres (any
+            offset, e.g. georeferenced; a third column is ignored).
+        detector_radius: Radius of the detector disc (m). Default
+            ``max(1.5 s, D / 100)``, ``s`` the 95th percentile of each point's
+            distance to its second neighbour and ``D`` the slice's larger
+            extent: the detector then needs a gap of three spacings to slip
+            between points. The value used is in ``params``.
+        cell: Raster cell (m). Default ``detector_radius / 3``; at most
+            ``detector_radius / 2``.
+        method: ``"walk"`` (the paper's random tape) or ``"limit"`` (its exact
+            converged footprint, much faster).
+        seed: Seed of the walk's random headings.
+        tol: The walk stops when the untouched area shrank by less than this
+            fraction over the last ``window`` bounces.
+        window: Bounces over which the shrinkage is judged.
+        max_bounces: Hard stop of the walk.
+        point_radius: Radius of the solid disc each point becomes (m).
+        margin: Distance from the points' bounding box to the walls of the
+            virtual space (m). Default ``6 * detector_radius``.
+        max_cells: Largest raster allowed (default 64 M cells, 256 MB).
+        closed_min_fraction: The largest untouched region is a closed section
+            only if its area is at least this fraction of the points' hull area.
+        keep_footprint: Keep the footprint raster (for plots).
+
+    Returns:
+        The measurement; ``girth_diameter`` is the DBH a tape would read.
+
+    Raises:
+        ValueError: empty slice, fewer than 3 points, NaN or inf coordinates,
+            a slice wider than 15 m (not metres?), non-positive radii or cell,
+            or a raster over ``max_cells``.
+        TypeError: non-numeric points.
+
+    Example:
+        >>> import numpy as np, vdt
+        >>> t = np.linspace(0, 2 * np.pi, 2000, endpoint=False)
+        >>> m = vdt.measure_slice(np.c_[0.15 * np.cos(t), 0.15 * np.sin(t)], method="limit")
+        >>> round(m.girth_diameter, 3)
+        0.3
+    """
+    result = measure_slices(
+        [xy],
+        detector_radius=detector_radius,
+        cell=cell,
+        method=method,
+        seed=seed,
+        tol=tol,
+        window=window,
+        max_bounces=max_bounces,
+        point_radius=point_radius,
+        margin=margin,
+        max_cells=max_cells,
+        closed_min_fraction=closed_min_fraction,
+        keep_footprint=keep_footprint,
+        threads=1,
+        on_error="raise",
+        progress=False,
+    )
+    return result[0]
+
+
+def measure_slices(
+    slices: Sequence[npt.ArrayLike],
+    *,
+    threads: int | None = None,
+    on_error: Literal["raise", "record"] = "raise",
+    progress: bool | None = None,
+    keep_footprint: bool = False,
+    detector_radius: float | None = None,
+    cell: float | None = None,
+    method: Method = "walk",
+    seed: int = 0,
+    tol: float = 1e-4,
+    window: int = 1000,
+    max_bounces: int = 200_000,
+    point_radius: float = 0.0005,
+    margin: float | None = None,
+    max_cells: int = 64 * 1024 * 1024,
+    closed_min_fraction: float = 0.5,
+) -> list[SliceMeasurement]:
+    """Measures many slices in parallel; the results come back in input order.
+
+    Takes the keywords of :func:`measure_slice` (defaults derived per slice),
+    plus:
+
+    Args:
+        slices: A sequence of ``(n_k, 2)`` point arrays (metres).
+        threads: Threads to use (default: all cores). The result does not
+            depend on it: every slice uses the same ``seed`` on its own.
+        on_error: ``"raise"`` raises the first slice's error; ``"record"``
+            returns a failed :class:`SliceMeasurement` (``closed=False``,
+            ``error`` set) for each bad slice and measures the rest.
+        progress: Show a progress bar (default: for more than 500 slices
+            when stderr is a terminal).
+        keep_footprint: Keep every footprint raster (memory: about
+            ``4 * (1.12 * 300)**2`` bytes per slice at default settings).
+    """
+    opts = _options(
+        method=method,
+        detector_radius=detector_radius,
+        point_radius=point_radius,
+        cell=cell,
+        margin=margin,
+        seed=seed,
+        tol=tol,
+        window=window,
+        max_bounces=max_bounces,
+        max_cells=max_cells,
+        closed_min_fraction=closed_min_fraction,
+        keep_footprint=keep_footprint,
+    )
+    if on_error not in ("raise", "record"):
+        raise ValueError(f'on_error must be "raise" or "record", got {on_error!r}')
+    if isinstance(slices, np.ndarray) and slices.dtype != object:
+        raise TypeError(
+            "slices must be a sequence of (n, 2) arrays; for a single slice use vdt.measure_slice(xy)"
+        )
+    if threads is None:
+        threads = 0
+    elif not isinstance(threads, (int, np.integer)) or threads < 1:
+        raise ValueError(f"threads must be a positive integer or None (all cores), got {threads!r}")
+
+    pts: list[npt.NDArray[np.float64] | None] = []
+    bad: dict[int, BaseException] = {}
+    for k, xy in enumerate(slices):
+        try:
+            pts.append(_as_points(xy, what=f"slice {k}"))
+        except (TypeError, ValueError) as e:
+            if on_error == "raise":
+                raise
+            bad[k] = e
+            pts.append(None)
+    n = len(pts)
+    if progress is None:
+        progress = n > 500 and sys.stderr.isatty()
+    # Chunks keep the progress bar moving without costing parallelism.
+    chunk = max(64, 16 * (threads or os.cpu_count() or 1)) if progress else max(n, 1)
+    out: list[SliceMeasurement] = []
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=n, desc=f"tape ({method})", unit="slice")
+    try:
+        for start in range(0, n, chunk):
+            part = pts[start : start + chunk]
+            good = [p for p in part if p is not None]
+            raw: list[Any] = []
+            if good:
+                offsets = np.zeros(len(good) + 1, dtype=np.int64)
+                np.cumsum([len(p) for p in good], out=offsets[1:])
+                flat = np.concatenate(good) if len(good) > 1 else good[0]
+                raw = _core.measure_slices(flat, offsets, threads=int(threads), **opts)
+            it = iter(raw)
+            for k, p in enumerate(part, start=start):
+                if p is None:
+                    out.append(SliceMeasurement._failed(bad[k], np.empty((0, 2)), method))
+                    continue
+                r = next(it)
+                if isinstance(r, BaseException):
+                    if on_error == "raise":
+                        raise type(r)(f"slice {k}: {r}" if n > 1 else str(r))
+                    out.append(SliceMeasurement._failed(r, p, method))
+                else:
+                    out.append(SliceMeasurement._from_raw(r, p))
+            if bar is not None:
+                bar.update(len(part))
+    finally:
+        if bar is not None:
+            bar.close()
+    return out

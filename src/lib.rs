@@ -1,0 +1,18 @@
+//! `vdt._core`: the Python face of the `vdt` crate. Each file here mirrors a
+//! module of the core (`tape`, `measurement`, `geometry`, `errors`) and only converts.
+
+mod errors;
+mod geometry;
+mod measurement;
+mod tape;
+
+use pyo3::prelude::*;
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(tape::measure_slices, m)?)?;
+    m.add_function(wrap_pyfunction!(geometry::convex_hull, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("MAX_EXTENT_M", vdt::slice::MAX_EXTENT_M)?;
+    Ok(())
+}

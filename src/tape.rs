@@ -1,0 +1,108 @@
+//! Binding of the core's tape: `measure_slices` over one contiguous point array.
+
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::PyList;
+use vdt::{Method, TapeParams};
+
+use crate::errors::{to_py, wrong_type, wrong_value};
+use crate::measurement::slice_to_dict;
+
+/// Measures the slices `points[offsets[k]:offsets[k + 1]]` with the tape.
+///
+/// Returns a list in input order holding, per slice, a dict of results or the
+/// exception that slice raised (to be raised or recorded by the caller). The
+/// GIL is released while the slices are measured, on `threads` threads
+/// (0 = all cores).
+#[pyfunction]
+#[pyo3(signature = (
+    points, offsets, *, method = "walk", detector_radius = None, point_radius = 0.0005,
+    cell = None, margin = None, seed = 0, tol = 1e-4, window = 1000, max_bounces = 200_000,
+    max_cells = 67_108_864, closed_min_fraction = 0.5, keep_footprint = true, threads = 0
+))]
+#[allow(clippy::too_many_arguments)]
+pub fn measure_slices<'py>(
+    py: Python<'py>,
+    points: &Bound<'py, PyAny>,
+    offsets: &Bound<'py, PyAny>,
+    method: &str,
+    detector_radius: Option<f64>,
+    point_radius: f64,
+    cell: Option<f64>,
+    margin: Option<f64>,
+    seed: u64,
+    tol: f64,
+    window: u32,
+    max_bounces: u64,
+    max_cells: u64,
+    closed_min_fraction: f64,
+    keep_footprint: bool,
+    threads: usize,
+) -> PyResult<Bound<'py, PyList>> {
+    let points = points.cast::<PyArray2<f64>>().map_err(|_| {
+        wrong_type(format!(
+            "points must be a float64 numpy array of shape (n, 2), got {}; convert with \
+             np.ascontiguousarray(points, dtype=np.float64)",
+            describe(points)
+        ))
+    })?;
+    let offsets = offsets.cast::<PyArray1<i64>>().map_err(|_| {
+        wrong_type(format!(
+            "offsets must be an int64 numpy array of shape (n_slices + 1,), got {}",
+            describe(offsets)
+        ))
+    })?;
+    if points.shape()[1] != 2 {
+        return Err(wrong_value(format!(
+            "points must have shape (n, 2) (x, y in metres), got {:?}",
+            points.shape()
+        )));
+    }
+    let points = points.readonly();
+    let flat = points.as_slice().map_err(|_| {
+        wrong_type("points must be C-contiguous; pass np.ascontiguousarray(points, dtype=np.float64)")
+    })?;
+    let (pairs, _) = flat.as_chunks::<2>();
+    let offsets = offsets.readonly();
+    let offs = offsets
+        .as_slice()
+        .map_err(|_| wrong_type("offsets must be C-contiguous; pass np.ascontiguousarray(offsets)"))?;
+    if let Some(o) = offs.iter().find(|&&o| o < 0) {
+        return Err(wrong_value(format!("offsets must not be negative, got {o}")));
+    }
+    let offs: Vec<usize> = offs.iter().map(|&o| o as usize).collect();
+    let params = TapeParams {
+        method: Method::parse(method).map_err(to_py)?,
+        detector_radius,
+        point_radius,
+        cell,
+        margin,
+        seed,
+        tol,
+        window,
+        max_bounces,
+        max_cells,
+        closed_min_fraction,
+        keep_footprint,
+    };
+    let results = py
+        .detach(|| vdt::measure_slices(pairs, &offs, &params, threads))
+        .map_err(to_py)?;
+    let out = PyList::empty(py);
+    for r in results {
+        match r {
+            Ok(m) => out.append(slice_to_dict(py, m)?)?,
+            Err(e) => out.append(to_py(e).into_value(py))?,
+        }
+    }
+    Ok(out)
+}
+
+fn describe(obj: &Bound<'_, PyAny>) -> String {
+    let dtype = obj
+        .getattr("dtype")
+        .map(|d| d.to_string())
+        .unwrap_or_else(|_| obj.get_type().to_string());
+    let shape = obj.getattr("shape").map(|s| s.to_string()).unwrap_or_default();
+    format!("{dtype} {shape}").trim().to_string()
+}
