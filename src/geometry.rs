@@ -15,6 +15,9 @@ pub fn convex_hull<'py>(py: Python<'py>, points: &Bound<'py, PyAny>) -> PyResult
     if points.shape()[1] != 2 {
         return Err(wrong_value(format!("points must have shape (n, 2), got {:?}", points.shape())));
     }
+    if !points.is_c_contiguous() {
+        return Err(wrong_type("points must be C-contiguous; pass np.ascontiguousarray(points)"));
+    }
     let ro = points.readonly();
     let flat = ro.as_slice().map_err(|_| wrong_type("points must be C-contiguous"))?;
     let (pairs, _) = flat.as_chunks::<2>();

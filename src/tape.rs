@@ -58,10 +58,14 @@ pub fn measure_slices<'py>(
             points.shape()
         )));
     }
+    // `as_slice` also accepts Fortran order, whose memory holds all x before all y.
+    if !points.is_c_contiguous() {
+        return Err(wrong_type(
+            "points must be C-contiguous; pass np.ascontiguousarray(points, dtype=np.float64)",
+        ));
+    }
     let points = points.readonly();
-    let flat = points.as_slice().map_err(|_| {
-        wrong_type("points must be C-contiguous; pass np.ascontiguousarray(points, dtype=np.float64)")
-    })?;
+    let flat = points.as_slice().map_err(|_| wrong_type("points must be C-contiguous"))?;
     let (pairs, _) = flat.as_chunks::<2>();
     let offsets = offsets.readonly();
     let offs = offsets

@@ -1,0 +1,88 @@
+"""Bad input raises a clear exception naming the problem and the fix."""
+
+import numpy as np
+import pytest
+
+import vdt
+from vdt import _core
+from vdt.synthetic import circle
+
+XY = circle(0.15).sample(1000)
+
+
+@pytest.mark.parametrize(
+    "xy, match",
+    [
+        (np.empty((0, 2)), "empty"),
+        (XY[:2], "at least 3 points"),
+        (np.vstack([XY, [[np.nan, 0.0]]]), "not finite"),
+        (np.vstack([XY, [[np.inf, 0.0]]]), "not finite"),
+        (XY * 1000.0, "metres"),
+        (np.ones((5, 2)), "one spot"),
+    ],
+)
+def test_bad_points(xy, match):
+    with pytest.raises(ValueError, match=match):
+        vdt.measure_slice(xy)
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"detector_radius": 0.0}, "detector_radius must be a positive"),
+        ({"detector_radius": -0.01}, "detector_radius must be a positive"),
+        ({"point_radius": 0.0}, "point_radius must be a positive"),
+        ({"cell": 0.0}, "cell must be a positive"),
+        ({"cell": float("nan")}, "cell must be a positive"),
+        ({"cell": 0.01}, "at most half the detector radius"),
+        ({"tol": 0.0}, "tol"),
+        ({"method": "bounce"}, "walk"),
+        ({"margin": 0.001}, "margin"),
+        ({"closed_min_fraction": 2.0}, "closed_min_fraction"),
+    ],
+)
+def test_bad_parameters(kw, match):
+    with pytest.raises(ValueError, match=match):
+        vdt.measure_slice(XY, **kw)
+
+
+def test_raster_over_the_cap_says_what_to_do():
+    with pytest.raises(ValueError, match=r"over the cap of 1000 cells.*larger `cell`"):
+        vdt.measure_slice(XY, max_cells=1000)
+    # A 12 m wide slice at 0.1 mm cells would need 14 G cells.
+    with pytest.raises(ValueError, match="cap"):
+        vdt.measure_slice(circle(6.0).sample(5000), detector_radius=0.001, cell=0.0001)
+
+
+def test_wrong_shape_and_dtype_in_the_python_api():
+    with pytest.raises(ValueError, match=r"shape \(n, 2\)"):
+        vdt.measure_slice(np.zeros(10))
+    with pytest.raises(TypeError, match="real numbers"):
+        vdt.measure_slice(np.array([["a", "b"]] * 5))
+    with pytest.raises(TypeError, match="sequence"):
+        vdt.measure_slices(XY)
+    with pytest.raises(ValueError, match="threads"):
+        vdt.measure_slices([XY], threads=0)
+
+
+def test_lossless_conversions_are_accepted():
+    ref = vdt.measure_slice(XY, method="limit")
+    f32 = vdt.measure_slice(XY.astype(np.float32).astype(np.float64), method="limit")
+    as_list = vdt.measure_slice(XY.tolist(), method="limit")
+    strided = vdt.measure_slice(np.asfortranarray(XY), method="limit")
+    assert as_list.area == ref.area and strided.area == ref.area
+    assert f32.area == pytest.approx(ref.area, rel=1e-5)
+
+
+def test_core_rejects_wrong_dtype_and_non_contiguous_arrays():
+    offsets = np.array([0, len(XY)], dtype=np.int64)
+    with pytest.raises(TypeError, match="float64"):
+        _core.measure_slices(XY.astype(np.float32), offsets)
+    with pytest.raises(TypeError, match="C-contiguous"):
+        _core.measure_slices(np.asfortranarray(XY), offsets)
+    with pytest.raises(TypeError, match="int64"):
+        _core.measure_slices(XY, offsets.astype(np.int32))
+    with pytest.raises(ValueError, match="offsets must start at 0"):
+        _core.measure_slices(XY, np.array([0, 5], dtype=np.int64))
+    with pytest.raises(ValueError, match="shape"):
+        _core.measure_slices(np.zeros((10, 3)), np.array([0, 10], dtype=np.int64))
