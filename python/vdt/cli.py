@@ -1,0 +1,118 @@
+"""The ``vdt`` command.
+
+``vdt demo`` simulates stem cross-sections of known shape as a scanner sees
+them (dense, noisy, or with an occluded sector), measures them with the
+virtual diameter tape, prints the truth beside the measurements and writes a
+figure of the footprints.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__, measure_slice, measure_slices
+from .synthetic import buttressed, circle, ellipse, fluted, lobed
+
+
+def _demo_cases() -> list[tuple[str, object, np.ndarray]]:
+    cases = []
+    for shape, n, noise in [
+        (circle(0.15), 2000, 0.0),
+        (ellipse(0.19, 0.13, angle=0.5), 2000, 0.0),
+        (lobed(0.14, 0.12, 5), 2000, 0.0),
+        (fluted(0.16, depth=0.006, flutes=14), 2500, 0.0),
+        (buttressed(0.2, 4), 3000, 0.0),
+        (circle(0.05), 600, 0.0),
+    ]:
+        cases.append((shape.name, shape, shape.sample(n, noise=noise, seed=len(cases))))
+    return cases
+
+
+def _write_figure_atomically(fig, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=path.suffix)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=130)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def demo(outdir: Path, method: str, threads: int | None) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cases = _demo_cases()
+    print(f"vdt {__version__}: virtual diameter tape on {len(cases)} simulated stem cross-sections "
+          f"(method={method})\n")
+    t0 = time.perf_counter()
+    results = measure_slices([xy for _, _, xy in cases], method=method, threads=threads,
+                             keep_footprint=True, on_error="record")
+    elapsed = time.perf_counter() - t0
+    head = (f"{'shape':22s} {'points':>6s} {'true tape D':>11s} {'VDT girth D':>11s} {'error':>8s} "
+            f"{'true area':>10s} {'VDT area':>10s} {'error':>7s} {'bounces':>7s}")
+    print(head)
+    print(f"{'':22s} {'':>6s} {'(cm)':>11s} {'(cm)':>11s} {'(mm)':>8s} {'(cm2)':>10s} {'(cm2)':>10s} "
+          f"{'(%)':>7s}")
+    for (name, shape, xy), m in zip(cases, results):
+        if not m.closed:
+            print(f"{name:22s} {len(xy):6d}  not closed: {m.error or 'detector got inside'}")
+            continue
+        print(f"{name:22s} {len(xy):6d} {shape.tape_diameter * 100:11.2f} {m.girth_diameter * 100:11.2f} "
+              f"{(m.girth_diameter - shape.tape_diameter) * 1000:+8.2f} {shape.area * 1e4:10.1f} "
+              f"{m.area * 1e4:10.1f} {(m.area / shape.area - 1) * 100:+7.2f} {m.diagnostics.bounces:7d}")
+    print(f"\nmeasured in {elapsed:.2f} s")
+    fig, axes = plt.subplots(2, 3, figsize=(13, 8.6))
+    for ax, (name, _, _), m in zip(axes.flat, cases, results):
+        m.plot(ax=ax, title=f"{name}\ngirth D {m.girth_diameter * 100:.2f} cm")
+    fig.suptitle("Virtual diameter tape: footprint (green), points (black), cross-section (red)")
+    fig.tight_layout()
+    path = outdir / "demo-footprints.png"
+    _write_figure_atomically(fig, path)
+    print(f"figure: {path}")
+
+    # The walk in progress on one stem: the paper's Fig. 5e-h.
+    name, shape, xy = cases[2]
+    stages = [measure_slice(xy, max_bounces=b) for b in (20, 200)] + [results[2]]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.6))
+    for ax, m in zip(axes, stages):
+        d = m.diagnostics
+        state = f"converged after {d.bounces} bounces" if d.converged else f"after {d.bounces} bounces"
+        m.plot(ax=ax, title=f"{state}\n" + (f"area {m.area * 1e4:.1f} cm² (true {shape.area * 1e4:.1f})"
+                                             if m.closed else "not yet closed around the stem"))
+    fig.suptitle(f"The tape shrinking onto a {name} stem")
+    fig.tight_layout()
+    path = outdir / "demo-walk.png"
+    _write_figure_atomically(fig, path)
+    print(f"figure: {path}")
+    return 0 if all(m.closed for m in results) else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="vdt", description="Virtual diameter tape: tree measurement from laser scans.")
+    parser.add_argument("--version", action="version", version=f"vdt {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("demo", help="measure simulated stem cross-sections of known shape and compare with the truth")
+    p.add_argument("-o", "--outdir", type=Path, default=Path("vdt-demo"), help="where to write the figure (default: ./vdt-demo)")
+    p.add_argument("--method", choices=["walk", "limit"], default="walk", help="the random tape (walk, default) or its exact limit")
+    p.add_argument("-j", "--jobs", type=int, default=None, help="threads (default: all cores)")
+    args = parser.parse_args(argv)
+    if args.command == "demo":
+        return demo(args.outdir, args.method, args.jobs)
+    return 2  # pragma: no cover
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
