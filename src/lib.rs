@@ -1,9 +1,10 @@
 //! `vdt._core`: the Python face of the `vdt` crate. Each file here mirrors a
-//! module of the core (`tape`, `measurement`, `geometry`, `errors`) and only converts.
+//! module of the core (`tape`, `measurement`, `geometry`, `scanning`, `errors`) and only converts.
 
 mod errors;
 mod geometry;
 mod measurement;
+mod scanning;
 mod tape;
 
 use pyo3::prelude::*;
@@ -12,6 +13,7 @@ use pyo3::prelude::*;
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(tape::measure_slices, m)?)?;
     m.add_function(wrap_pyfunction!(geometry::convex_hull, m)?)?;
+    m.add_function(wrap_pyfunction!(scanning::scan, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("MAX_EXTENT_M", vdt::slice::MAX_EXTENT_M)?;
     Ok(())
