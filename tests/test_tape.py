@@ -136,3 +136,20 @@ def test_plot_draws_points_footprint_and_contour():
     ax = m.plot()
     assert len(ax.images) == 1
     assert len(ax.lines) >= 2
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "fork"), reason="needs os.fork")
+def test_parallel_batches_work_in_a_forked_child():
+    import os
+
+    slices = [circle(0.1).sample(400, seed=k) for k in range(4)]
+    parent = vdt.measure_slices(slices, method="limit", threads=2)
+    pid = os.fork()
+    if pid == 0:  # child: a fresh pool per call, nothing inherited to deadlock on
+        try:
+            child = vdt.measure_slices(slices, method="limit", threads=2)
+            os._exit(0 if [c.area for c in child] == [p.area for p in parent] else 1)
+        except BaseException:
+            os._exit(2)
+    _, status = os.waitpid(pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 0
