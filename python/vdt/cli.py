@@ -9,16 +9,13 @@ figure of the footprints.
 from __future__ import annotations
 
 import argparse
-import math
-import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 
 from . import __version__, measure_slice, measure_slices
+from .export import atomic_path
 from .synthetic import buttressed, circle, ellipse, fluted, lobed
 
 
@@ -37,15 +34,8 @@ def _demo_cases() -> list[tuple[str, object, np.ndarray]]:
 
 
 def _write_figure_atomically(fig, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=path.suffix)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=130)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
 
 
 def demo(outdir: Path, method: str, threads: int | None) -> int:

@@ -1,0 +1,139 @@
+"""The point-cloud type every stage takes: coordinates in metres and named
+per-point attributes, read from and written to LAS/LAZ through laspy.
+
+Coordinates are float64 in the file's (or the simulator's) frame; LAS stores
+them as integers at 0.1 mm resolution around an offset, which round-trips
+any scan to well under its noise.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from .export import atomic_path
+
+__all__ = ["PointCloud"]
+
+#: LAS fields that live in the point record itself; others become extra dimensions.
+_STANDARD = {"intensity": "intensity", "classification": "classification"}
+_SCALE = 1e-4
+
+
+@dataclass
+class PointCloud:
+    """Points ``xyz`` (float64, shape ``(n, 3)``, metres) and per-point attributes.
+
+    Attributes:
+        xyz: Coordinates in metres.
+        attributes: Named arrays of length ``n`` (e.g. ``classification``,
+            ``intensity``, ``tree_id``, ``scan_id``, ``range``).
+        meta: Free-form provenance (source file, simulator settings, ...).
+
+    Example:
+        >>> import numpy as np
+        >>> pc = PointCloud(np.zeros((3, 3)), {"classification": np.array([2, 5, 64], np.uint8)})
+        >>> len(pc), pc["classification"].tolist()
+        (3, [2, 5, 64])
+    """
+
+    xyz: npt.NDArray[np.float64]
+    attributes: dict[str, npt.NDArray[Any]] = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.xyz = np.ascontiguousarray(self.xyz, dtype=np.float64)
+        if self.xyz.ndim != 2 or self.xyz.shape[1] != 3:
+            raise ValueError(f"xyz must have shape (n, 3) in metres, got {self.xyz.shape}")
+        for name, a in self.attributes.items():
+            if len(a) != len(self.xyz):
+                raise ValueError(f"attribute {name!r} has {len(a)} values for {len(self.xyz)} points")
+
+    def __len__(self) -> int:
+        return len(self.xyz)
+
+    def __getitem__(self, key: str) -> npt.NDArray[Any]:
+        return self.attributes[key]
+
+    def subset(self, mask: npt.ArrayLike) -> PointCloud:
+        """The points selected by a boolean mask or index array."""
+        m = np.asarray(mask)
+        return PointCloud(self.xyz[m], {k: v[m] for k, v in self.attributes.items()}, dict(self.meta))
+
+    @staticmethod
+    def concat(clouds: list[PointCloud]) -> PointCloud:
+        """Joins clouds that have the same attributes."""
+        if not clouds:
+            raise ValueError("nothing to concatenate")
+        keys = clouds[0].attributes.keys()
+        return PointCloud(
+            np.concatenate([c.xyz for c in clouds]),
+            {k: np.concatenate([c.attributes[k] for c in clouds]) for k in keys},
+            dict(clouds[0].meta),
+        )
+
+    # -- LAS / LAZ ---------------------------------------------------------
+    def write(self, path: str | os.PathLike[str]) -> Path:
+        """Writes LAS 1.4 (point format 6) or, for a ``.laz`` name, LAZ.
+
+        ``classification`` and ``intensity`` go to their LAS fields, every
+        other attribute to an extra dimension of its own type. The file is
+        written to a temporary name and renamed, so it is whole or absent.
+        """
+        import laspy
+
+        path = Path(path)
+        if path.suffix.lower() not in (".las", ".laz"):
+            raise ValueError(f"{path}: the name must end in .las or .laz")
+        header = laspy.LasHeader(point_format=6, version="1.4")
+        lo = np.floor(self.xyz.min(axis=0)) if len(self) else np.zeros(3)
+        header.offsets = lo
+        header.scales = np.array([_SCALE] * 3)
+        extra = {k: v for k, v in self.attributes.items() if k not in _STANDARD}
+        for name, values in extra.items():
+            header.add_extra_dim(laspy.ExtraBytesParams(name=name, type=_las_type(values)))
+        las = laspy.LasData(header)
+        las.x, las.y, las.z = self.xyz[:, 0], self.xyz[:, 1], self.xyz[:, 2]
+        for name, field_name in _STANDARD.items():
+            if name in self.attributes:
+                setattr(las, field_name, self.attributes[name])
+        for name, values in extra.items():
+            setattr(las, name, values.astype(np.uint8) if values.dtype == np.bool_ else values)
+        with atomic_path(path) as tmp:
+            las.write(tmp)
+        return path
+
+    @classmethod
+    def read_las(cls, path: str | os.PathLike[str]) -> PointCloud:
+        """Reads a LAS or LAZ file: coordinates, classification, intensity and extra dimensions."""
+        import laspy
+
+        path = Path(path)
+        try:
+            las = laspy.read(path)
+        except FileNotFoundError:
+            raise
+        except Exception as e:  # laspy raises several types for damaged files
+            raise ValueError(f"{path}: not a readable LAS/LAZ file ({e})") from e
+        xyz = np.c_[np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)]
+        attrs: dict[str, npt.NDArray[Any]] = {
+            "classification": np.asarray(las.classification, dtype=np.uint8),
+            "intensity": np.asarray(las.intensity),
+        }
+        for name in las.point_format.extra_dimension_names:
+            attrs[name] = np.asarray(las[name])
+        return cls(xyz, attrs, {"source": str(path)})
+
+
+def _las_type(values: npt.NDArray[Any]) -> type:
+    dt = np.asarray(values).dtype
+    if dt == np.bool_:
+        return np.uint8
+    return dt.type
+
+
