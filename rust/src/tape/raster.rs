@@ -95,8 +95,8 @@ impl Raster {
         let len2 = d[0] * d[0] + d[1] * d[1];
         let len = len2.sqrt();
         let inv_len2 = if len2 > 0.0 { 1.0 / len2 } else { 0.0 };
-        let jlo = ((a[1].min(b[1]) - outer - self.origin[1]) / c - 0.5).ceil().max(0.0) as usize;
-        let jhi = ((a[1].max(b[1]) + outer - self.origin[1]) / c - 0.5).floor();
+        let jlo = ceil((a[1].min(b[1]) - outer - self.origin[1]) / c - 0.5).max(0.0) as usize;
+        let jhi = floor((a[1].max(b[1]) + outer - self.origin[1]) / c - 0.5);
         if jhi < 0.0 {
             return;
         }
@@ -104,8 +104,8 @@ impl Raster {
         for j in jlo..=jhi {
             let y = self.origin[1] + (j as f64 + 0.5) * c;
             let Some((lo, hi)) = capsule_row(a, b, d, len, outer, y) else { continue };
-            let ilo = ((lo - self.origin[0]) / c - 0.5).ceil().max(0.0) as usize;
-            let ihi = ((hi - self.origin[0]) / c - 0.5).floor();
+            let ilo = ceil((lo - self.origin[0]) / c - 0.5).max(0.0) as usize;
+            let ihi = floor((hi - self.origin[0]) / c - 0.5);
             if ihi < 0.0 {
                 continue;
             }
@@ -113,12 +113,24 @@ impl Raster {
             let row = j * self.nx;
             let py = y - a[1];
             for i in ilo..=ihi {
+                let k = row + i;
+                let old = self.field[k];
+                // The stamp can only lower a cell closer than `old + radius` to
+                // the segment; the others are told apart without a square root.
+                // The relative margin dwarfs the rounding of the squared test,
+                // so the skipped cells are exactly those `v < old` would reject.
+                let reach = old as f64 + radius;
+                if reach <= 0.0 {
+                    continue;
+                }
                 let px = self.origin[0] + (i as f64 + 0.5) * c - a[0];
                 let t = ((px * d[0] + py * d[1]) * inv_len2).clamp(0.0, 1.0);
                 let (qx, qy) = (px - t * d[0], py - t * d[1]);
-                let v = ((qx * qx + qy * qy).sqrt() - radius) as f32;
-                let k = row + i;
-                let old = self.field[k];
+                let q2 = qx * qx + qy * qy;
+                if q2 > reach * reach * (1.0 + 1e-9) {
+                    continue;
+                }
+                let v = (q2.sqrt() - radius) as f32;
                 if v < old {
                     if old > 0.0 && v <= 0.0 {
                         on_touch(k);
@@ -132,6 +144,30 @@ impl Raster {
     /// Touched (inside the footprint) cells as a boolean mask, row-major.
     pub fn touched(&self) -> Vec<bool> {
         self.field.iter().map(|&v| v <= 0.0).collect()
+    }
+}
+
+/// `x.floor()`, inlined: on baseline x86-64 (no SSE4.1 `roundsd`) the std
+/// method is a libm call, a large part of the per-row cost of small stamps.
+/// Exact wherever an `i64` holds the value (`-0.0` comes back as `0.0`).
+#[inline]
+pub(crate) fn floor(x: f64) -> f64 {
+    if x.abs() < 4.0e15 {
+        let t = x as i64 as f64;
+        if t > x { t - 1.0 } else { t }
+    } else {
+        x.floor()
+    }
+}
+
+/// `x.ceil()`, inlined for the same reason as [`floor`].
+#[inline]
+pub(crate) fn ceil(x: f64) -> f64 {
+    if x.abs() < 4.0e15 {
+        let t = x as i64 as f64;
+        if t < x { t + 1.0 } else { t }
+    } else {
+        x.ceil()
     }
 }
 
