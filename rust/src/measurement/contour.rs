@@ -8,15 +8,12 @@
 //! whose two diagonal corners alone are in the region is read as two
 //! separate corners, as the region is 4-connected.
 
-use std::collections::HashMap;
-
 use crate::tape::raster::Raster;
 
 /// The closed loops bounding region `id` of `label`, each oriented with the
 /// region on its left: outer boundaries counter-clockwise, holes clockwise.
 pub fn loops(raster: &Raster, label: &[u32], id: u32, bbox: [usize; 4]) -> Vec<Vec<[f64; 2]>> {
     let nx = raster.nx;
-    let inside = |i: usize, j: usize| label[j * nx + i] == id;
     // Crossing on the grid edge between cell k and its right (h) or upper (v) neighbour.
     let crossing = |i: usize, j: usize, vertical: bool| -> [f64; 2] {
         let (i2, j2) = if vertical { (i, j + 1) } else { (i + 1, j) };
@@ -27,20 +24,27 @@ pub fn loops(raster: &Raster, label: &[u32], id: u32, bbox: [usize; 4]) -> Vec<V
         [pa[0] + t * (pb[0] - pa[0]), pa[1] + t * (pb[1] - pa[1])]
     };
     let key = |i: usize, j: usize, vertical: bool| ((j * nx + i) as u64) << 1 | vertical as u64;
+    let crossing_at = |k: u64| {
+        let cell = (k >> 1) as usize;
+        crossing(cell % nx, cell / nx, k & 1 == 1)
+    };
 
+    // (edge the contour enters a square by, edge it leaves by). Each crossed
+    // edge is entered from exactly one of its two squares, so the first
+    // members are distinct and, sorted, a lookup table of the successor.
+    let mut next: Vec<(u64, u64)> = Vec::new();
     // Every region cell lies strictly inside the raster, so squares from
     // (imin - 1, jmin - 1) to (imax, jmax) exist and enclose it.
-    let mut next: HashMap<u64, u64> = HashMap::new();
-    let mut point: HashMap<u64, [f64; 2]> = HashMap::new();
     for j in bbox[1] - 1..=bbox[3] {
+        let (below, above) = (&label[j * nx..(j + 1) * nx], &label[(j + 1) * nx..(j + 2) * nx]);
         for i in bbox[0] - 1..=bbox[2] {
             // Corners counter-clockwise: (i,j) (i+1,j) (i+1,j+1) (i,j+1).
-            let corner = [inside(i, j), inside(i + 1, j), inside(i + 1, j + 1), inside(i, j + 1)];
-            // Edge e runs from corner e to corner e + 1.
-            let edge = [(i, j, false), (i + 1, j, true), (i, j + 1, false), (i, j, true)];
-            if corner.iter().all(|&c| c) || corner.iter().all(|&c| !c) {
+            let corner = [below[i] == id, below[i + 1] == id, above[i + 1] == id, above[i] == id];
+            if corner[0] == corner[1] && corner[1] == corner[2] && corner[2] == corner[3] {
                 continue;
             }
+            // Edge e runs from corner e to corner e + 1.
+            let edge = [(i, j, false), (i + 1, j, true), (i, j + 1, false), (i, j, true)];
             for s in 0..4 {
                 // A run of inside corners starting at s (its predecessor outside).
                 if !corner[s] || corner[(s + 3) % 4] {
@@ -53,25 +57,23 @@ pub fn loops(raster: &Raster, label: &[u32], id: u32, bbox: [usize; 4]) -> Vec<V
                 // With the region on the left, the contour enters through the
                 // edge after the run and leaves through the edge before it.
                 let (a, b) = (edge[e], edge[(s + 3) % 4]);
-                let (ka, kb) = (key(a.0, a.1, a.2), key(b.0, b.1, b.2));
-                point.entry(ka).or_insert_with(|| crossing(a.0, a.1, a.2));
-                point.entry(kb).or_insert_with(|| crossing(b.0, b.1, b.2));
-                next.insert(ka, kb);
+                next.push((key(a.0, a.1, a.2), key(b.0, b.1, b.2)));
             }
         }
     }
+    next.sort_unstable();
+    debug_assert!(next.windows(2).all(|w| w[0].0 != w[1].0));
+    let mut used = vec![false; next.len()];
     let mut out = Vec::new();
-    let mut keys: Vec<u64> = next.keys().copied().collect();
-    keys.sort_unstable(); // deterministic loop order
-    for k0 in keys {
-        if !next.contains_key(&k0) {
-            continue;
-        }
+    // Each loop starts at its smallest edge key: a deterministic loop order.
+    for n0 in 0..next.len() {
         let mut poly = Vec::new();
-        let mut k = k0;
-        while let Some(n) = next.remove(&k) {
-            poly.push(point[&k]);
-            k = n;
+        let mut n = n0;
+        while !used[n] {
+            used[n] = true;
+            poly.push(crossing_at(next[n].0));
+            let Ok(m) = next.binary_search_by_key(&next[n].1, |e| e.0) else { break };
+            n = m;
         }
         if poly.len() >= 3 {
             out.push(poly);

@@ -7,66 +7,87 @@ use crate::tape::raster::Raster;
 /// or, before the walk has closed around the slice, the open outside).
 /// Returns one label per cell (`0` = touched or not enclosed) and, per label
 /// `1..`, the number of cells and the bounding box `[imin, jmin, imax, jmax]`.
+/// Labels are numbered in the raster order of the regions' first cells.
 pub fn enclosed(raster: &Raster) -> (Vec<u32>, Vec<(usize, [usize; 4])>) {
     let (nx, ny) = (raster.nx, raster.ny);
-    let untouched = |k: usize| raster.field[k] > 0.0;
-    let mut label = vec![0u32; nx * ny];
-    let mut info = Vec::new();
-    let mut stack = Vec::new();
-    let mut members = Vec::new();
-    for start in 0..nx * ny {
-        if label[start] != 0 || !untouched(start) {
-            continue;
-        }
-        let id = info.len() as u32 + 1;
-        members.clear();
-        label[start] = id;
-        stack.push(start);
-        let mut bbox = [usize::MAX, usize::MAX, 0, 0];
-        let mut on_edge = false;
-        while let Some(k) = stack.pop() {
-            members.push(k);
-            let (i, j) = (k % nx, k / nx);
-            bbox = [bbox[0].min(i), bbox[1].min(j), bbox[2].max(i), bbox[3].max(j)];
-            on_edge |= i == 0 || j == 0 || i + 1 == nx || j + 1 == ny;
-            let mut go = |n: usize| {
-                if label[n] == 0 && untouched(n) {
-                    label[n] = id;
-                    stack.push(n);
+    // The components are found on runs of untouched cells along the rows, not
+    // cell by cell: the interior of a stem is tens of thousands of cells but
+    // only a few hundred runs.
+    let mut runs: Vec<(usize, usize, usize)> = Vec::new(); // (j, first i, last i)
+    let mut row_start = Vec::with_capacity(ny + 1);
+    for (j, row) in raster.field.chunks_exact(nx).enumerate() {
+        row_start.push(runs.len());
+        let mut i = 0;
+        while i < nx {
+            if row[i] > 0.0 {
+                let lo = i;
+                while i < nx && row[i] > 0.0 {
+                    i += 1;
                 }
-            };
-            if i > 0 {
-                go(k - 1);
+                runs.push((j, lo, i - 1));
+            } else {
+                i += 1;
             }
-            if i + 1 < nx {
-                go(k + 1);
-            }
-            if j > 0 {
-                go(k - nx);
-            }
-            if j + 1 < ny {
-                go(k + nx);
-            }
-        }
-        if on_edge {
-            // Keep the cells labelled (so they are not revisited) under a
-            // label that is then cleared.
-            info.push((0, bbox));
-        } else {
-            info.push((members.len(), bbox));
         }
     }
-    // Renumber: drop the edge-touching components.
-    let mut map = vec![0u32; info.len() + 1];
+    row_start.push(runs.len());
+
+    // Union-find over the runs; runs of neighbouring rows that share a column are joined.
+    let mut parent: Vec<usize> = (0..runs.len()).collect();
+    fn root(parent: &mut [usize], mut a: usize) -> usize {
+        while parent[a] != a {
+            parent[a] = parent[parent[a]];
+            a = parent[a];
+        }
+        a
+    }
+    for j in 1..ny {
+        let (mut a, a_end) = (row_start[j - 1], row_start[j]);
+        let (mut b, b_end) = (row_start[j], row_start[j + 1]);
+        while a < a_end && b < b_end {
+            let ((_, alo, ahi), (_, blo, bhi)) = (runs[a], runs[b]);
+            if ahi >= blo && bhi >= alo {
+                let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
+                parent[ra.max(rb)] = ra.min(rb);
+            }
+            if ahi < bhi {
+                a += 1;
+            } else {
+                b += 1;
+            }
+        }
+    }
+
+    // Components in the order of their first run, i.e. of their first cell.
+    let mut component = vec![usize::MAX; runs.len()];
+    let mut stats: Vec<(usize, [usize; 4], bool)> = Vec::new(); // (cells, bbox, on edge)
+    let mut run_component = Vec::with_capacity(runs.len());
+    for (r, &(j, lo, hi)) in runs.iter().enumerate() {
+        let top = root(&mut parent, r);
+        if component[top] == usize::MAX {
+            component[top] = stats.len();
+            stats.push((0, [usize::MAX, usize::MAX, 0, 0], false));
+        }
+        let c = component[top];
+        run_component.push(c);
+        let (cells, bbox, on_edge) = &mut stats[c];
+        *cells += hi - lo + 1;
+        *bbox = [bbox[0].min(lo), bbox[1].min(j), bbox[2].max(hi), bbox[3].max(j)];
+        *on_edge |= lo == 0 || j == 0 || hi + 1 == nx || j + 1 == ny;
+    }
+    let mut id = vec![0u32; stats.len()];
     let mut kept = Vec::new();
-    for (n, (count, bbox)) in info.into_iter().enumerate() {
-        if count > 0 {
-            kept.push((count, bbox));
-            map[n + 1] = kept.len() as u32;
+    for (c, &(cells, bbox, on_edge)) in stats.iter().enumerate() {
+        if !on_edge {
+            kept.push((cells, bbox));
+            id[c] = kept.len() as u32;
         }
     }
-    for l in label.iter_mut() {
-        *l = map[*l as usize];
+    let mut label = vec![0u32; nx * ny];
+    for (&(j, lo, hi), &c) in runs.iter().zip(&run_component) {
+        if id[c] != 0 {
+            label[j * nx + lo..=j * nx + hi].fill(id[c]);
+        }
     }
     (label, kept)
 }
