@@ -77,9 +77,7 @@ impl Slice {
             )));
         }
         if w.max(h) <= 0.0 {
-            return Err(invalid(
-                "all points of the slice lie on one spot; a cross-section needs points around it",
-            ));
+            return Err(invalid("all points of the slice lie on one spot; a cross-section needs points around it"));
         }
         let offset = [(b[0] + b[2]) * 0.5, (b[1] + b[3]) * 0.5];
         let points = xy.iter().map(|p| [p[0] - offset[0], p[1] - offset[1]]).collect();
@@ -107,8 +105,14 @@ impl Slice {
     pub fn spacing(&self) -> f64 {
         let n = self.points.len();
         let extent = self.width().max(self.height());
-        // About two points per bin keeps neighbour searches short.
-        let bin = (extent / (n as f64 / 2.0).sqrt()).max(extent * 1e-6);
+        // The points lie along a curve of length ~pi * extent, not over the
+        // box, so bins of a few arc steps keep neighbour searches to a handful
+        // of points; the grid is capped at 8 bins per point (and 4096 a side,
+        // which the search's stopping rule needs to see every bin in full).
+        let bin = (std::f64::consts::TAU * extent / n as f64)
+            .max(extent / (8.0 * n as f64).sqrt())
+            .max(extent / 4096.0)
+            .max(extent * 1e-6);
         let nx = ((self.width() / bin) as usize + 1).min(4096);
         let ny = ((self.height() / bin) as usize + 1).min(4096);
         let key = |p: &[f64; 2]| {
@@ -116,7 +120,9 @@ impl Slice {
             let j = (((p[1] - self.bbox[1]) / bin) as usize).min(ny - 1);
             (i, j)
         };
-        let mut start = vec![0usize; nx * ny + 1];
+        // Points sorted by bin (a counting sort), bin k holding
+        // `binned[start[k]..start[k + 1]]`.
+        let mut start = vec![0u32; nx * ny + 1];
         for p in &self.points {
             let (i, j) = key(p);
             start[j * nx + i + 1] += 1;
@@ -125,15 +131,17 @@ impl Slice {
             start[k + 1] += start[k];
         }
         let mut fill = start.clone();
-        let mut order = vec![0usize; n];
-        for (idx, p) in self.points.iter().enumerate() {
+        let mut binned = vec![[0.0; 2]; n];
+        for p in &self.points {
             let (i, j) = key(p);
-            order[fill[j * nx + i]] = idx;
+            binned[fill[j * nx + i] as usize] = *p;
             fill[j * nx + i] += 1;
         }
         let mut second: Vec<f64> = Vec::with_capacity(n);
         for p in &self.points {
             let (ci, cj) = key(p);
+            // Squared distances: the square root is monotonic, so it is taken
+            // only of the result.
             let (mut d1, mut d2) = (f64::INFINITY, f64::INFINITY);
             let mut ring = 0usize;
             loop {
@@ -143,13 +151,14 @@ impl Slice {
                 let j1 = (cj + ring).min(ny - 1);
                 for j in j0..=j1 {
                     for i in i0..=i1 {
-                        // Only the new outer ring of bins.
-                        if ring > 0 && i > i0 && i < i1 && j > j0 && j < j1 {
+                        // Only the new outer ring of bins. (Testing against the
+                        // clamped window instead would revisit the bins along
+                        // the grid's edge and count their points twice.)
+                        if i.abs_diff(ci).max(j.abs_diff(cj)) < ring {
                             continue;
                         }
-                        for &q in &order[start[j * nx + i]..start[j * nx + i + 1]] {
-                            let o = &self.points[q];
-                            let d = ((o[0] - p[0]).powi(2) + (o[1] - p[1]).powi(2)).sqrt();
+                        for o in &binned[start[j * nx + i] as usize..start[j * nx + i + 1] as usize] {
+                            let d = (o[0] - p[0]).powi(2) + (o[1] - p[1]).powi(2);
                             if d <= 0.0 {
                                 continue;
                             }
@@ -163,13 +172,13 @@ impl Slice {
                     }
                 }
                 let covered = i0 == 0 && j0 == 0 && i1 == nx - 1 && j1 == ny - 1;
-                if covered || d2 <= ring as f64 * bin {
+                if covered || d2.sqrt() <= ring as f64 * bin {
                     break;
                 }
                 ring += 1;
             }
             if d2.is_finite() {
-                second.push(d2);
+                second.push(d2.sqrt());
             }
         }
         if second.is_empty() {
