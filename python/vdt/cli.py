@@ -90,6 +90,27 @@ def demo(outdir: Path, method: str, threads: int | None) -> int:
     return 0 if all(m.closed for m in results) else 1
 
 
+def simulate(args: argparse.Namespace) -> int:
+    from .synthetic import plot
+
+    t0 = time.perf_counter()
+    scene = plot(args.preset, seed=args.seed)
+    t1 = time.perf_counter()
+    positions = None
+    result = scene.scan(positions, resolution=args.resolution * 1e-3, range_sigma=args.noise * 1e-3,
+                        seed=args.seed, threads=args.jobs, mixed_pixels=args.mixed_pixels)
+    t2 = time.perf_counter()
+    paths = result.write(args.output)
+    trees = result.truth.trees
+    print(f"{args.preset} (seed {args.seed}): {len(trees)} trees, {scene.mesh().n_triangles:,} triangles "
+          f"({t1 - t0:.1f} s); {len(result.positions)} scans, {len(result.points):,} points ({t2 - t1:.1f} s)")
+    cols = [c for c in ("tree_id", "x", "y", "dbh", "height") if c in trees.columns]
+    print(trees[cols].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    for kind, path in paths.items():
+        print(f"{kind}: {path}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="vdt", description="Virtual diameter tape: tree measurement from laser scans.")
     parser.add_argument("--version", action="version", version=f"vdt {__version__}")
@@ -98,9 +119,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("-o", "--outdir", type=Path, default=Path("vdt-demo"), help="where to write the figure (default: ./vdt-demo)")
     p.add_argument("--method", choices=["walk", "limit"], default="walk", help="the random tape (walk, default) or its exact limit")
     p.add_argument("-j", "--jobs", type=int, default=None, help="threads (default: all cores)")
+    p = sub.add_parser("simulate", help="simulate a terrestrial laser scan of a synthetic plot, with ground truth")
+    p.add_argument("--preset", default="rubber-10y", help="rubber-5y, rubber-10y (default) or rubber-20y")
+    p.add_argument("-o", "--output", type=Path, default=Path("plot.laz"),
+                   help="LAS/LAZ file to write; the truth goes beside it as <name>_trees.csv and <name>_sections.csv")
+    p.add_argument("--seed", type=int, default=0, help="seed of the scene and the scan noise")
+    p.add_argument("--resolution", type=float, default=1.0, help="angular step between pulses, mrad (default 1)")
+    p.add_argument("--noise", type=float, default=4.0, help="range noise sigma, mm (default 4, the paper's Leica C10)")
+    p.add_argument("--mixed-pixels", action="store_true", help="simulate mixed pixels at edges")
+    p.add_argument("-j", "--jobs", type=int, default=None, help="threads (default: all cores)")
     args = parser.parse_args(argv)
     if args.command == "demo":
         return demo(args.outdir, args.method, args.jobs)
+    if args.command == "simulate":
+        return simulate(args)
     return 2  # pragma: no cover
 
 
