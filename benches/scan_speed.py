@@ -1,5 +1,5 @@
 """Speed of the laser-scanning simulator: a 10-tree plot at default settings
-(five scan positions, 1 mrad steps, Leica C10 noise), per preset.
+(five scan positions, 2 mrad steps, Leica C10 noise), per preset.
 
     python benches/scan_speed.py [--presets rubber-5y rubber-10y rubber-20y]
 """

@@ -95,6 +95,7 @@ def simulate(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     scene = plot(args.preset, seed=args.seed)
+    n_triangles = scene.mesh().n_triangles
     t1 = time.perf_counter()
     positions = None
     result = scene.scan(positions, resolution=args.resolution * 1e-3, range_sigma=args.noise * 1e-3,
@@ -102,7 +103,7 @@ def simulate(args: argparse.Namespace) -> int:
     t2 = time.perf_counter()
     paths = result.write(args.output)
     trees = result.truth.trees
-    print(f"{args.preset} (seed {args.seed}): {len(trees)} trees, {scene.mesh().n_triangles:,} triangles "
+    print(f"{args.preset} (seed {args.seed}): {len(trees)} trees, {n_triangles:,} triangles "
           f"({t1 - t0:.1f} s); {len(result.positions)} scans, {len(result.points):,} points ({t2 - t1:.1f} s)")
     cols = [c for c in ("tree_id", "x", "y", "dbh", "height") if c in trees.columns]
     print(trees[cols].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
@@ -124,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("-o", "--output", type=Path, default=Path("plot.laz"),
                    help="LAS/LAZ file to write; the truth goes beside it as <name>_trees.csv and <name>_sections.csv")
     p.add_argument("--seed", type=int, default=0, help="seed of the scene and the scan noise")
-    p.add_argument("--resolution", type=float, default=1.0, help="angular step between pulses, mrad (default 1)")
+    p.add_argument("--resolution", type=float, default=2.0, help="angular step between pulses, mrad (default 2: 1 cm at 5 m)")
     p.add_argument("--noise", type=float, default=4.0, help="range noise sigma, mm (default 4, the paper's Leica C10)")
     p.add_argument("--mixed-pixels", action="store_true", help="simulate mixed pixels at edges")
     p.add_argument("-j", "--jobs", type=int, default=None, help="threads (default: all cores)")

@@ -103,7 +103,7 @@ def scan(
     scene: Scene,
     positions: npt.ArrayLike | None = None,
     *,
-    resolution: float = 1e-3,
+    resolution: float = 2e-3,
     elevation_range: tuple[float, float] = (-np.pi / 4, np.pi / 2),
     max_range: float = 60.0,
     range_sigma: float = 0.004,
@@ -124,7 +124,7 @@ def scan(
         positions: Scanner positions ``(s, 3)`` in metres, or ``(s, 2)`` to
             stand ``scanner_height`` above the terrain. Default: the paper's
             five, around and inside the plot (:func:`default_positions`).
-        resolution: Angular step between pulses (rad); 1 mrad is 1 cm at 10 m.
+        resolution: Angular step between pulses (rad); the default 2 mrad is 1 cm at 5 m.
         elevation_range: Lowest and highest elevation scanned (rad).
         max_range: Farthest return (m).
         range_sigma: Range noise (m); the paper's Leica C10: 4 mm.
