@@ -35,7 +35,7 @@ def test_straight_circular_stem_dbh_is_twice_the_taper_radius_at_breast_height()
     stem = Stem(1.0, 2.0, 0.5, length=10.0, radius=0.2, taper=lambda s: 0.2 - 0.01 * s, bark_amplitude=0.0)
     t = _bare(stem).truth()
     assert t["dbh"] == pytest.approx(2 * (0.2 - 0.013), rel=1e-9)
-    assert t["dbh_area"] == pytest.approx(2 * (0.2 - 0.013), rel=1e-9)
+    assert t["dbh_area"] == pytest.approx(2 * (0.2 - 0.013), rel=1e-8)  # a 50k-gon: area short by ~3e-9
     assert t["tilt"] == pytest.approx(0.0, abs=1e-9)
     assert (t["x"], t["y"]) == (1.0, 2.0)
     assert t["height"] == pytest.approx(10.0, abs=1e-9)  # the tip, no leaves

@@ -3,7 +3,7 @@
 An :class:`Outline` is a closed curve given by its radius as a function of
 the polar angle around its centre, ``r(theta)``. Its truth (area, perimeter,
 hull perimeter, the diameter a tape reads) is computed on a dense polygon of
-``DENSE`` vertices, exact to about 1e-8 relative for the smooth shapes here.
+``DENSE`` vertices, exact to a few 1e-9 relative for the smooth shapes here.
 Lengths in metres.
 """
 
@@ -21,7 +21,7 @@ from .. import _core
 
 __all__ = ["Outline", "circle", "ellipse", "lobed", "fluted", "buttressed"]
 
-DENSE = 200_000
+DENSE = 50_000
 
 RadiusFn = Callable[[npt.NDArray[np.float64]], npt.NDArray[np.float64]]
 
