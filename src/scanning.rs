@@ -8,13 +8,14 @@ use vdt::scanning::{scan as scan_one, ScanSettings, Scene};
 
 use crate::errors::{to_py, wrong_type, wrong_value};
 
-/// Scans the mesh (`vertices` float64 (V, 3), `triangles` uint32 (T, 3)) from
-/// every row of `origins` (S, 3). Returns one dict of arrays per scan
+/// Scans the mesh (`vertices` float64 (V, 3), `triangles` uint32 (T, 3),
+/// optional `object` uint32 (T,): the object of each triangle, for mixed
+/// pixels) from every row of `origins` (S, 3). Returns one dict of arrays per scan
 /// position: `points` (N, 3), `triangle` (N,), `range` (N,),
 /// `cos_incidence` (N,), `mixed` (N,). Scan `k` uses seed `seed + k`.
 #[pyfunction]
 #[pyo3(signature = (
-    vertices, triangles, origins, *, step = 1e-3, elevation_min = -0.7853981633974483,
+    vertices, triangles, origins, *, object = None, step = 1e-3, elevation_min = -0.7853981633974483,
     elevation_max = 1.5707963267948966, min_range = 0.1, max_range = 100.0, range_sigma = 0.004,
     angle_sigma = 60e-6, beam_exit_diameter = 0.0045, beam_divergence = 1e-4, mixed_pixels = false,
     seed = 0, threads = 0
@@ -25,6 +26,7 @@ pub fn scan<'py>(
     vertices: &Bound<'py, PyAny>,
     triangles: &Bound<'py, PyAny>,
     origins: &Bound<'py, PyAny>,
+    object: Option<&Bound<'py, PyAny>>,
     step: f64,
     elevation_min: f64,
     elevation_max: f64,
@@ -41,6 +43,15 @@ pub fn scan<'py>(
     let vertices = c_array::<f64>(vertices, "vertices", "float64", 3)?;
     let triangles = c_array::<u32>(triangles, "triangles", "uint32", 3)?;
     let origins = c_array::<f64>(origins, "origins", "float64", 3)?;
+    let object = match object {
+        Some(obj) => {
+            let a = obj
+                .cast::<numpy::PyArray1<u32>>()
+                .map_err(|_| wrong_type("object must be a uint32 numpy array with one id per triangle"))?;
+            Some(a.readonly().as_slice()?.to_vec())
+        }
+        None => None,
+    };
     let (v, t, o) = (vertices.readonly(), triangles.readonly(), origins.readonly());
     let (v, t, o) = (v.as_slice()?, t.as_slice()?, o.as_slice()?);
     let (v, _) = v.as_chunks::<3>();
@@ -60,7 +71,7 @@ pub fn scan<'py>(
     };
     let scans = py
         .detach(|| -> vdt::Result<Vec<_>> {
-            let scene = Scene::new(v, t)?;
+            let scene = Scene::new(v, t, object.as_deref())?;
             o.iter()
                 .enumerate()
                 .map(|(k, origin)| {

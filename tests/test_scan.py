@@ -28,10 +28,10 @@ def _ground(half=10.0):
     return v, np.array([[0, 1, 2], [0, 2, 3]], dtype=np.uint32)
 
 
-def _scene(radius=0.15):
+def _scene(radius=0.15, ground_half=10.0):
     """A lone vertical cylinder (tree 0, class 64) on flat ground (class 2)."""
     cv, ct = _cylinder(radius)
-    gv, gt = _ground()
+    gv, gt = _ground(ground_half)
     vertices = np.vstack([cv, gv])
     triangles = np.vstack([ct, gt + len(cv)])
     n_stem = len(ct)
@@ -132,3 +132,24 @@ def test_a_corrupt_file_raises_an_error_naming_it(tmp_path):
     p.write_bytes(b"this is not a laz file")
     with pytest.raises(ValueError, match="broken.laz: not a readable LAS"):
         PointCloud.read_las(p)
+
+
+def test_mixed_pixels_appear_only_at_edges_and_only_when_asked():
+    pos = [[-5.0, 0.0, 1.5]]
+    settings = {**QUIET, "beam_exit_diameter": 0.02, "beam_divergence": 0.002}
+    # Ground far enough behind the stem for its edges to have a second surface.
+    plain = scan(_scene(ground_half=40.0), positions=pos, resolution=2e-3, **settings)
+    mixed = scan(_scene(ground_half=40.0), positions=pos, resolution=2e-3, mixed_pixels=True, **settings)
+    assert not plain.points["mixed"].any()
+    m = mixed.points["mixed"]
+    assert 0 < m.sum() < 0.05 * len(m)
+    # Ghost points lie along beams that graze the stem's silhouette (seen from
+    # the scanner at azimuth +-asin(r / d)), between the stem and what is behind.
+    # (Away from the stem's foot and top, where other edges are.)
+    xyz = mixed.points.xyz[m & (mixed.points["classification"] == 64)]
+    xyz = xyz[(xyz[:, 2] > 0.5) & (xyz[:, 2] < 2.5)]
+    assert len(xyz) > 10
+    az = np.arctan2(xyz[:, 1], xyz[:, 0] + 5.0)
+    half_beam = (0.02 / 2 + 0.002 / 2 * 5.0) / 5.0
+    assert np.all(np.abs(np.abs(az) - np.arcsin(0.15 / 5.0)) < half_beam + 2e-3)
+    assert np.all(np.hypot(xyz[:, 0] + 5.0, xyz[:, 1]) > 5.0 - 0.15)

@@ -38,3 +38,24 @@ def measure_slices(
 
 def convex_hull(points: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     """Convex hull of C-contiguous float64 ``(n, 2)`` points, counter-clockwise, ``(h, 2)``."""
+
+def scan(
+    vertices: npt.NDArray[np.float64],
+    triangles: npt.NDArray[np.uint32],
+    origins: npt.NDArray[np.float64],
+    *,
+    object: npt.NDArray[np.uint32] | None = None,
+    step: float = 1e-3,
+    elevation_min: float = -0.7853981633974483,
+    elevation_max: float = 1.5707963267948966,
+    min_range: float = 0.1,
+    max_range: float = 100.0,
+    range_sigma: float = 0.004,
+    angle_sigma: float = 60e-6,
+    beam_exit_diameter: float = 0.0045,
+    beam_divergence: float = 1e-4,
+    mixed_pixels: bool = False,
+    seed: int = 0,
+    threads: int = 0,
+) -> list[dict[str, Any]]:
+    """Ray-cast the mesh from each origin (metres, radians); one dict of arrays per scan."""

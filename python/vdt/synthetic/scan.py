@@ -149,10 +149,13 @@ def scan(
             raise ValueError(f"positions must have shape (s, 2) or (s, 3) in metres, got {pos.shape}")
         if pos.shape[1] == 2:
             pos = np.c_[pos, scene.ground.height(pos[:, 0], pos[:, 1]) + scanner_height]
+    # One object per (class, tree, part): a beam straddling two is a mixed pixel.
+    _, object_id = np.unique(np.c_[mesh.label, mesh.tree_id, mesh.part_id], axis=0, return_inverse=True)
     raw = _core.scan(
         np.ascontiguousarray(mesh.vertices, dtype=np.float64),
         np.ascontiguousarray(mesh.triangles, dtype=np.uint32),
         np.ascontiguousarray(pos),
+        object=np.ascontiguousarray(object_id.ravel(), dtype=np.uint32),
         step=resolution,
         elevation_min=elevation_range[0],
         elevation_max=elevation_range[1],

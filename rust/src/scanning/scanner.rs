@@ -7,8 +7,9 @@
 //! always. The measured range is the true range plus Gaussian noise, and the
 //! point lies at that range along the pulse's nominal (commanded) direction,
 //! as a scanner reports it. With mixed pixels on, two rays are traced across
-//! the footprint; when they land on surfaces far apart in range the scanner
-//! reports their mean, the ghost point seen at stem edges.
+//! the footprint; when they land on two different objects (a stem's edge and
+//! the ground behind it) the scanner reports their mean range, the ghost
+//! point seen at stem edges.
 //!
 //! Pulses are generated column by column (one azimuth at a time) from a
 //! random stream seeded by the scan's seed and the column index, so the
@@ -138,7 +139,7 @@ struct Pulse {
 /// use vdt::scanning::{scan, Scene, ScanSettings};
 /// // A wall 10 m east of the scanner, 4 m wide and 4 m tall.
 /// let v = [[10.0, -2.0, 0.0], [10.0, 2.0, 0.0], [10.0, 2.0, 4.0], [10.0, -2.0, 4.0]];
-/// let scene = Scene::new(&v, &[[0, 1, 2], [0, 2, 3]]).unwrap();
+/// let scene = Scene::new(&v, &[[0, 1, 2], [0, 2, 3]], None).unwrap();
 /// let settings = ScanSettings { origin: [0.0, 0.0, 2.0], step: 0.01, range_sigma: 0.0, ..Default::default() };
 /// let r = scan(&scene, &settings, 1).unwrap();
 /// assert!(r.points.len() > 100);
@@ -169,7 +170,7 @@ pub fn scan(scene: &Scene, s: &ScanSettings, threads: usize) -> Result<Returns> 
             let hit = if s.mixed_pixels {
                 let second = trace(&mut uni);
                 match (first, second) {
-                    (Some(a), Some(b)) if (a.0 - b.0).abs() > 0.02 => {
+                    (Some(a), Some(b)) if scene.object[a.1 as usize] != scene.object[b.1 as usize] => {
                         let near = if a.0 <= b.0 { a } else { b };
                         Some(((a.0 + b.0) * 0.5, near.1, near.2, true))
                     }

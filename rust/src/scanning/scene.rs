@@ -13,18 +13,22 @@ pub struct Scene {
     pub offset: [f64; 3],
     /// Number of triangles.
     pub n_triangles: usize,
+    /// Which object (stem, branch, leaf, patch of ground...) each triangle belongs to.
+    pub(crate) object: Vec<u32>,
 }
 
 impl Scene {
-    /// Builds the scene from vertices (metres) and triangles (vertex indices).
+    /// Builds the scene from vertices (metres), triangles (vertex indices) and,
+    /// optionally, the object each triangle belongs to (for mixed pixels: a
+    /// beam straddling two objects; by default all triangles are one object).
     ///
     /// ```
     /// use vdt::scanning::Scene;
     /// let v = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
-    /// let s = Scene::new(&v, &[[0, 1, 2]]).unwrap();
+    /// let s = Scene::new(&v, &[[0, 1, 2]], None).unwrap();
     /// assert_eq!(s.n_triangles, 1);
     /// ```
-    pub fn new(vertices: &[[f64; 3]], triangles: &[[u32; 3]]) -> Result<Self> {
+    pub fn new(vertices: &[[f64; 3]], triangles: &[[u32; 3]], object: Option<&[u32]>) -> Result<Self> {
         if triangles.is_empty() || vertices.len() < 3 {
             return Err(invalid("the scene mesh is empty: it needs vertices and triangles"));
         }
@@ -38,6 +42,17 @@ impl Scene {
                 triangles[t]
             )));
         }
+        let object = match object {
+            Some(o) if o.len() != triangles.len() => {
+                return Err(invalid(format!(
+                    "{} object ids for {} triangles; give one per triangle",
+                    o.len(),
+                    triangles.len()
+                )))
+            }
+            Some(o) => o.to_vec(),
+            None => vec![0; triangles.len()],
+        };
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];
         for v in vertices {
@@ -53,6 +68,6 @@ impl Scene {
             .collect();
         let mesh = TriMesh::new(verts, triangles.to_vec())
             .map_err(|e| invalid(format!("the scene mesh is not valid: {e:?}")))?;
-        Ok(Scene { mesh, offset, n_triangles: triangles.len() })
+        Ok(Scene { mesh, offset, n_triangles: triangles.len(), object })
     }
 }
