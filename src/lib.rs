@@ -12,6 +12,7 @@ use pyo3::prelude::*;
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(tape::measure_slices, m)?)?;
+    m.add_function(wrap_pyfunction!(tape::default_params, m)?)?;
     m.add_function(wrap_pyfunction!(geometry::convex_hull, m)?)?;
     m.add_function(wrap_pyfunction!(scanning::scan, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

@@ -110,3 +110,37 @@ fn describe(obj: &Bound<'_, PyAny>) -> String {
     let shape = obj.getattr("shape").map(|s| s.to_string()).unwrap_or_default();
     format!("{dtype} {shape}").trim().to_string()
 }
+
+/// The settings `measure_slices` would use for the points `points` (n, 2)
+/// with default `detector_radius`, `cell` and `margin`: a dict with those
+/// and the point `spacing` (metres).
+#[pyfunction]
+#[pyo3(signature = (points, *, detector_radius = None, point_radius = 0.0005, cell = None, margin = None))]
+pub fn default_params<'py>(
+    py: Python<'py>,
+    points: &Bound<'py, PyAny>,
+    detector_radius: Option<f64>,
+    point_radius: f64,
+    cell: Option<f64>,
+    margin: Option<f64>,
+) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+    let points = points.cast::<PyArray2<f64>>().map_err(|_| {
+        wrong_type(format!("points must be a float64 numpy array of shape (n, 2), got {}", describe(points)))
+    })?;
+    if points.shape()[1] != 2 || !points.is_c_contiguous() {
+        return Err(wrong_type("points must be a C-contiguous float64 array of shape (n, 2)"));
+    }
+    let ro = points.readonly();
+    let (pairs, _) = ro.as_slice()?.as_chunks::<2>();
+    let params = TapeParams { detector_radius, point_radius, cell, margin, ..Default::default() };
+    let r = py
+        .detach(|| vdt::Slice::new(pairs).and_then(|s| params.resolve(&s)))
+        .map_err(to_py)?;
+    let d = pyo3::types::PyDict::new(py);
+    d.set_item("detector_radius", r.detector_radius)?;
+    d.set_item("point_radius", r.point_radius)?;
+    d.set_item("cell", r.cell)?;
+    d.set_item("margin", r.margin)?;
+    d.set_item("spacing", r.spacing)?;
+    Ok(d)
+}

@@ -59,3 +59,13 @@ def scan(
     threads: int = 0,
 ) -> list[dict[str, Any]]:
     """Ray-cast the mesh from each origin (metres, radians); one dict of arrays per scan."""
+
+def default_params(
+    points: npt.NDArray[np.float64],
+    *,
+    detector_radius: float | None = None,
+    point_radius: float = 0.0005,
+    cell: float | None = None,
+    margin: float | None = None,
+) -> dict[str, float]:
+    """The tape settings (metres) used for these points: detector_radius, point_radius, cell, margin, spacing."""

@@ -22,7 +22,7 @@ import numpy.typing as npt
 from . import _core
 from .measurement import SliceMeasurement
 
-__all__ = ["measure_slice", "measure_slices"]
+__all__ = ["measure_slice", "measure_slices", "default_params"]
 
 Method = Literal["walk", "limit"]
 
@@ -50,6 +50,22 @@ def _options(**kw: Any) -> dict[str, Any]:
     if kw.get("seed") is not None and (not isinstance(kw["seed"], (int, np.integer)) or kw["seed"] < 0):
         raise ValueError(f"seed must be a non-negative integer, got {kw['seed']!r}")
     return kw
+
+
+def default_params(xy: npt.ArrayLike, *, detector_radius: float | None = None, point_radius: float = 0.0005,
+                   cell: float | None = None, margin: float | None = None) -> dict[str, float]:
+    """The tape's settings for a slice, defaults derived by the rules of
+    :func:`measure_slice`: ``detector_radius``, ``point_radius``, ``cell``,
+    ``margin`` and the points' ``spacing`` (all metres).
+
+    Example:
+        >>> import numpy as np
+        >>> t = np.linspace(0, 2 * np.pi, 2000, endpoint=False)
+        >>> round(default_params(np.c_[0.15 * np.cos(t), 0.15 * np.sin(t)])["detector_radius"], 4)
+        0.003
+    """
+    return dict(_core.default_params(_as_points(xy), detector_radius=detector_radius, point_radius=point_radius,
+                                     cell=cell, margin=margin))
 
 
 def measure_slice(
