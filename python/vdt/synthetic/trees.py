@@ -812,11 +812,12 @@ class Tree:
                 continue
             sig = min(self._exit_sigma(tb) + BRANCH_BASE_OFFSET, 0.5 * tb.spec.length)
             r = float(tb.radius_at(sig))
-            c = tb.axis.point(sig)[0]
+            c, t = tb.axis.point(sig)[0], tb.axis.tangent(sig)[0]
             rows.append({
                 "part_id": tb.part_id,
                 "s": sig,
                 "x": c[0], "y": c[1], "z": c[2],
+                "tx": t[0], "ty": t[1], "tz": t[2],
                 # a circle: closed forms, which its Outline reproduces to 1e-10
                 "area": math.pi * r * r,
                 "girth_diameter": 2 * r,
@@ -828,21 +829,26 @@ class Tree:
         return rows
 
     def sections(self, step: float = 0.5) -> Any:
-        """True cross-sections as a :class:`pandas.DataFrame`: stem rows at
+        """True cross-sections as a :class:`pandas.DataFrame`: the DBH section
+        at ``s = 1.3`` (``kind="dbh"``), stem rows at
         ``s = step, 2 step, ...`` up to the stem top (``kind="stem"``,
         ``part_id`` 0, centre = the axis point, i.e. the outline's polar
         centre), then one row per first-order branch base
         (``kind="branch_base"``, ``s`` the arc length along the branch from
-        the stem axis, with ``length`` and ``included_angle`` in degrees)."""
+        the stem axis, with ``length`` and ``included_angle`` in degrees).
+        ``tx, ty, tz`` is the unit axis tangent there: the section is the
+        cut perpendicular to it through ``x, y, z``."""
         import pandas as pd
 
         rows = []
-        for s in np.arange(step, self.stem.length + 1e-9, step):
-            o = self.stem.outline_at(float(s))
-            c = self.stem.point_at(s)[0]
+        heights = [(float(s), "stem") for s in np.arange(step, self.stem.length + 1e-9, step)]
+        # The DBH section too (kind "dbh"), so a benchmark can cut it like the others.
+        for s, kind in [(BREAST_HEIGHT, "dbh")] + heights:
+            o = self.stem.outline_at(s)
+            c, t = self.stem.point_at(s)[0], self.stem.axis.tangent(s)[0]
             rows.append({
-                "tree_id": self.tree_id, "kind": "stem", "part_id": 0, "s": float(s),
-                "x": c[0], "y": c[1], "z": c[2],
+                "tree_id": self.tree_id, "kind": kind, "part_id": 0, "s": s,
+                "x": c[0], "y": c[1], "z": c[2], "tx": t[0], "ty": t[1], "tz": t[2],
                 "area": o.area, "girth_diameter": o.tape_diameter, "area_diameter": o.area_diameter,
                 "length": np.nan, "included_angle": np.nan,
             })
