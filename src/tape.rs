@@ -26,10 +26,10 @@ pub fn measure_slices<'py>(
     points: &Bound<'py, PyAny>,
     offsets: &Bound<'py, PyAny>,
     method: &str,
-    detector_radius: Option<f64>,
+    detector_radius: Option<&Bound<'py, PyAny>>,
     point_radius: f64,
-    cell: Option<f64>,
-    margin: Option<f64>,
+    cell: Option<&Bound<'py, PyAny>>,
+    margin: Option<&Bound<'py, PyAny>>,
     seed: u64,
     tol: f64,
     window: u32,
@@ -75,12 +75,13 @@ pub fn measure_slices<'py>(
         return Err(wrong_value(format!("offsets must not be negative, got {o}")));
     }
     let offs: Vec<usize> = offs.iter().map(|&o| o as usize).collect();
-    let params = TapeParams {
+    let n = offs.len().saturating_sub(1);
+    let detector_radius = per_slice("detector_radius", detector_radius, n)?;
+    let cell = per_slice("cell", cell, n)?;
+    let margin = per_slice("margin", margin, n)?;
+    let base = TapeParams {
         method: Method::parse(method).map_err(to_py)?,
-        detector_radius,
         point_radius,
-        cell,
-        margin,
         seed,
         tol,
         window,
@@ -88,9 +89,20 @@ pub fn measure_slices<'py>(
         max_cells,
         closed_min_fraction,
         keep_footprint,
+        ..Default::default()
     };
+    let sets = detector_radius.len().max(cell.len()).max(margin.len()).max(1);
+    let at = |v: &[Option<f64>], k: usize| if v.len() <= 1 { v.first().copied().flatten() } else { v[k] };
+    let params: Vec<TapeParams> = (0..sets)
+        .map(|k| TapeParams {
+            detector_radius: at(&detector_radius, k),
+            cell: at(&cell, k),
+            margin: at(&margin, k),
+            ..base.clone()
+        })
+        .collect();
     let results = py
-        .detach(|| vdt::measure_slices(pairs, &offs, &params, threads))
+        .detach(|| vdt::measure_slices_each(pairs, &offs, &params, threads))
         .map_err(to_py)?;
     let out = PyList::empty(py);
     for r in results {
@@ -100,6 +112,26 @@ pub fn measure_slices<'py>(
         }
     }
     Ok(out)
+}
+
+/// A setting given as one number, `None`, or one value per slice (`NaN` = default).
+fn per_slice(name: &str, value: Option<&Bound<'_, PyAny>>, n: usize) -> PyResult<Vec<Option<f64>>> {
+    let Some(v) = value else { return Ok(vec![None]) };
+    if v.is_none() {
+        return Ok(vec![None]);
+    }
+    if let Ok(x) = v.extract::<f64>() {
+        return Ok(vec![Some(x)]);
+    }
+    let arr = v
+        .cast::<PyArray1<f64>>()
+        .map_err(|_| wrong_type(format!("{name} must be a number, None, or a float64 array with one value per slice")))?;
+    let ro = arr.readonly();
+    let vals = ro.as_slice()?;
+    if vals.len() != n {
+        return Err(wrong_value(format!("{name} has {} values for {n} slices", vals.len())));
+    }
+    Ok(vals.iter().map(|&x| (!x.is_nan()).then_some(x)).collect())
 }
 
 fn describe(obj: &Bound<'_, PyAny>) -> String {

@@ -16,10 +16,10 @@ def measure_slices(
     offsets: npt.NDArray[np.int64],
     *,
     method: str = "walk",
-    detector_radius: float | None = None,
+    detector_radius: float | npt.NDArray[np.float64] | None = None,
     point_radius: float = 0.0005,
-    cell: float | None = None,
-    margin: float | None = None,
+    cell: float | npt.NDArray[np.float64] | None = None,
+    margin: float | npt.NDArray[np.float64] | None = None,
     seed: int = 0,
     tol: float = 1e-4,
     window: int = 1000,
@@ -32,8 +32,10 @@ def measure_slices(
     """Measure the slices ``points[offsets[k]:offsets[k+1]]`` (metres).
 
     ``points`` must be C-contiguous float64 of shape (n, 2) and ``offsets``
-    int64 of shape (n_slices + 1,), else ``TypeError``. Returns, per slice in
-    input order, a dict of raw results or the exception that slice raised.
+    int64 of shape (n_slices + 1,), else ``TypeError``. ``detector_radius``,
+    ``cell`` and ``margin`` may be one value per slice (NaN = derive). Returns,
+    per slice in input order, a dict of raw results or the exception that
+    slice raised.
     """
 
 def convex_hull(points: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:

@@ -6,7 +6,7 @@ All lengths are metres, areas square metres, coordinates those of the input.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -15,7 +15,7 @@ import numpy.typing as npt
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
 
-__all__ = ["Region", "SliceMeasurement", "TapeDiagnostics"]
+__all__ = ["NoiseInfo", "Region", "SliceMeasurement", "TapeDiagnostics"]
 
 _NAN = float("nan")
 
@@ -95,6 +95,26 @@ class TapeDiagnostics:
 
 
 @dataclass(frozen=True)
+class NoiseInfo:
+    """How range noise was handled on a slice (see :mod:`vdt.noise`).
+
+    Attributes:
+        mode: ``"compensate"`` or ``"denoise"``.
+        sigma: Noise estimated from the points (m).
+        window: Width of the local surface fits (m).
+        correction: What was added to the denoised section's ``area`` (m²),
+            ``perimeter`` and ``hull_perimeter`` (m): the bark relief the raw
+            points show beyond noise. ``None`` when not applied (mode
+            ``"denoise"``, or the raw or re-noised slice was not closed).
+    """
+
+    mode: str
+    sigma: float
+    window: float
+    correction: dict[str, float] | None = None
+
+
+@dataclass(frozen=True)
 class SliceMeasurement:
     """The virtual diameter tape's measurement of one slice.
 
@@ -121,6 +141,10 @@ class SliceMeasurement:
         cell: Raster cell size (m).
         error: Why the slice failed, when it did (batches with
             ``on_error="record"``).
+        noise_info: The noise handling, when on. The footprint and contour
+            are those of the denoised points; with ``"compensate"`` the main
+            region's area, perimeter and hull perimeter include the
+            correction.
     """
 
     closed: bool
@@ -133,6 +157,7 @@ class SliceMeasurement:
     origin: tuple[float, float] | None = None
     cell: float | None = None
     error: str | None = None
+    noise_info: NoiseInfo | None = None
     _main: Region | None = field(default=None, repr=False)
 
     # -- the main region -------------------------------------------------
@@ -197,8 +222,14 @@ class SliceMeasurement:
 
     # -- construction ------------------------------------------------------
     @classmethod
-    def _from_raw(cls, raw: dict[str, Any], points: npt.NDArray[np.float64]) -> SliceMeasurement:
+    def _from_raw(cls, raw: dict[str, Any], points: npt.NDArray[np.float64],
+                  noise: NoiseInfo | None = None) -> SliceMeasurement:
         regions = [Region._from_raw(r) for r in raw["regions"]]
+        if noise is not None and noise.correction is not None and raw["closed"] and regions:
+            c = noise.correction
+            regions[0] = replace(regions[0], area=regions[0].area + c["area"],
+                                 perimeter=regions[0].perimeter + c["perimeter"],
+                                 hull_perimeter=regions[0].hull_perimeter + c["hull_perimeter"])
         run = dict(raw["run"])
         diagnostics = TapeDiagnostics(**run)
         return cls(
@@ -211,6 +242,7 @@ class SliceMeasurement:
             footprint_distance=raw["footprint_distance"],
             origin=raw.get("origin"),
             cell=raw.get("cell"),
+            noise_info=noise,
             _main=regions[0] if raw["closed"] and regions else None,
         )
 
@@ -245,6 +277,7 @@ class SliceMeasurement:
             "bounces": d.bounces,
             "converged": d.converged,
             "detector_radius": self.params.get("detector_radius", _NAN),
+            "noise_sigma": self.noise_info.sigma if self.noise_info else _NAN,
             "cell": self.params.get("cell", _NAN),
             "error": self.error,
         }

@@ -20,11 +20,13 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _core
-from .measurement import SliceMeasurement
+from .measurement import NoiseInfo, SliceMeasurement
+from .noise import SurfaceFit, fit_surface, renoise
 
 __all__ = ["measure_slice", "measure_slices", "default_params"]
 
 Method = Literal["walk", "limit"]
+Noise = Literal["compensate", "denoise", "off"]
 
 
 def _as_points(xy: Any, what: str = "xy") -> npt.NDArray[np.float64]:
@@ -47,9 +49,74 @@ def _options(**kw: Any) -> dict[str, Any]:
     method = kw["method"]
     if method not in ("walk", "limit"):
         raise ValueError(f'method must be "walk" or "limit", got {method!r}')
+    for name in ("detector_radius", "cell", "margin"):
+        v = kw.get(name)
+        # NaN means "derive" in the per-slice arrays the core gets, so it must not come from the user.
+        if v is not None and not (isinstance(v, (int, float, np.floating, np.integer)) and np.isfinite(v)):
+            raise ValueError(f"{name} must be a positive number of metres, got {v}")
     if kw.get("seed") is not None and (not isinstance(kw["seed"], (int, np.integer)) or kw["seed"] < 0):
         raise ValueError(f"seed must be a non-negative integer, got {kw['seed']!r}")
     return kw
+
+
+def _run_core(point_sets: list[npt.NDArray[np.float64]], threads: int, **opts: Any) -> list[Any]:
+    """One call of the core on many point sets (one contiguous array + offsets)."""
+    offsets = np.zeros(len(point_sets) + 1, dtype=np.int64)
+    np.cumsum([len(p) for p in point_sets], out=offsets[1:])
+    flat = np.concatenate(point_sets) if len(point_sets) > 1 else point_sets[0]
+    return _core.measure_slices(np.ascontiguousarray(flat), offsets, threads=threads, **opts)
+
+
+def _shared_settings(point_sets: list[npt.NDArray[np.float64]], opts: dict[str, Any]) -> dict[str, Any]:
+    """Per-slice detector, cell and margin derived from the raw points, so that
+    every version of a slice (raw, denoised, re-noised) is measured alike."""
+    arrays: dict[str, list[float]] = {"detector_radius": [], "cell": [], "margin": []}
+    for p in point_sets:
+        try:
+            d = _core.default_params(p, detector_radius=opts["detector_radius"], point_radius=opts["point_radius"],
+                                     cell=opts["cell"], margin=opts["margin"])
+        except ValueError:
+            # Leave it to the core, which reports this slice's error itself.
+            d = {k: float("nan") if opts[k] is None else float(opts[k]) for k in arrays}
+        for k in arrays:
+            arrays[k].append(d[k])
+    return {k: np.array(v, dtype=np.float64) for k, v in arrays.items()}
+
+
+def _measure_chunk(good: list[npt.NDArray[np.float64]], *, noise: str, threads: int, opts: dict[str, Any]) -> list[Any]:
+    """Measures slices with the chosen noise handling; returns, per slice, a
+    :class:`SliceMeasurement` or the exception it raised."""
+    if noise == "off":
+        raw = _run_core(good, threads, **opts)
+        return [r if isinstance(r, BaseException) else SliceMeasurement._from_raw(r, p) for r, p in zip(raw, good)]
+    # Slices the core will reject (NaN, too few points) go to it untouched, for its message.
+    fits = [fit_surface(p) if len(p) >= 3 and np.isfinite(p).all() else SurfaceFit.unchanged(p) for p in good]
+    shared = _shared_settings(good, opts)
+    main_opts = {**opts, **shared}
+    measured = _run_core([f.points for f in fits], threads, **main_opts)
+    if noise == "denoise":
+        return [r if isinstance(r, BaseException) else SliceMeasurement._from_raw(r, p, noise=_noise_info(f, "denoise"))
+                for r, p, f in zip(measured, good, fits)]
+    # The correction's two runs use the exact limit: quick, and free of walk scatter.
+    ref_opts = {**opts, **{k: np.r_[v, v] for k, v in shared.items()}, "method": "limit", "keep_footprint": False}
+    refs = _run_core(good + [renoise(f, opts["seed"]) for f in fits], threads, **ref_opts)
+    n = len(good)
+    out: list[Any] = []
+    for k, (r, p, f) in enumerate(zip(measured, good, fits)):
+        if isinstance(r, BaseException):
+            out.append(r)
+            continue
+        out.append(SliceMeasurement._from_raw(r, p, noise=_noise_info(f, "compensate", refs[k], refs[n + k])))
+    return out
+
+
+def _noise_info(fit: SurfaceFit, mode: str, raw: Any = None, renoised: Any = None) -> NoiseInfo:
+    correction = None
+    if raw is not None and not isinstance(raw, BaseException) and not isinstance(renoised, BaseException) \
+            and raw["closed"] and renoised["closed"]:
+        a, b = raw["regions"][0], renoised["regions"][0]
+        correction = {k: a[k] - b[k] for k in ("area", "perimeter", "hull_perimeter")}
+    return NoiseInfo(mode=mode, sigma=fit.sigma, window=fit.window, correction=correction)
 
 
 def default_params(xy: npt.ArrayLike, *, detector_radius: float | None = None, point_radius: float = 0.0005,
@@ -83,6 +150,7 @@ def measure_slice(
     max_cells: int = 64 * 1024 * 1024,
     closed_min_fraction: float = 0.5,
     keep_footprint: bool = True,
+    noise: Noise = "compensate",
 ) -> SliceMeasurement:
     """Measures one slice with the virtual diameter tape.
 
@@ -110,6 +178,14 @@ def measure_slice(
         closed_min_fraction: The largest untouched region is a closed section
             only if its area is at least this fraction of the points' hull area.
         keep_footprint: Keep the footprint raster (for plots).
+        noise: How range noise is handled (:mod:`vdt.noise`). ``"compensate"``
+            (default): the tape runs on the points denoised along their
+            local surface normal, and the bark relief that denoising
+            flattens is added back, estimated as raw minus re-noised points
+            (two extra runs of the exact limit). ``"denoise"``: only the
+            first step. ``"off"``: the raw points, as in the paper (reads
+            about three noise sigmas too large in diameter). The estimated
+            noise is in ``noise_info``.
 
     Returns:
         The measurement; ``girth_diameter`` is the DBH a tape would read.
@@ -141,6 +217,7 @@ def measure_slice(
         max_cells=max_cells,
         closed_min_fraction=closed_min_fraction,
         keep_footprint=keep_footprint,
+        noise=noise,
         threads=1,
         on_error="raise",
         progress=False,
@@ -166,6 +243,7 @@ def measure_slices(
     margin: float | None = None,
     max_cells: int = 64 * 1024 * 1024,
     closed_min_fraction: float = 0.5,
+    noise: Noise = "compensate",
 ) -> list[SliceMeasurement]:
     """Measures many slices in parallel; the results come back in input order.
 
@@ -198,6 +276,8 @@ def measure_slices(
         closed_min_fraction=closed_min_fraction,
         keep_footprint=keep_footprint,
     )
+    if noise not in ("compensate", "denoise", "off"):
+        raise ValueError(f'noise must be "compensate", "denoise" or "off", got {noise!r}')
     if on_error not in ("raise", "record"):
         raise ValueError(f'on_error must be "raise" or "record", got {on_error!r}')
     if isinstance(slices, np.ndarray) and slices.dtype != object:
@@ -234,24 +314,18 @@ def measure_slices(
         for start in range(0, n, chunk):
             part = pts[start : start + chunk]
             good = [p for p in part if p is not None]
-            raw: list[Any] = []
-            if good:
-                offsets = np.zeros(len(good) + 1, dtype=np.int64)
-                np.cumsum([len(p) for p in good], out=offsets[1:])
-                flat = np.concatenate(good) if len(good) > 1 else good[0]
-                raw = _core.measure_slices(flat, offsets, threads=int(threads), **opts)
-            it = iter(raw)
+            results = iter(_measure_chunk(good, noise=noise, threads=int(threads), opts=opts) if good else [])
             for k, p in enumerate(part, start=start):
                 if p is None:
                     out.append(SliceMeasurement._failed(bad[k], np.empty((0, 2)), method))
                     continue
-                r = next(it)
+                r = next(results)
                 if isinstance(r, BaseException):
                     if on_error == "raise":
                         raise type(r)(f"slice {k}: {r}" if n > 1 else str(r))
                     out.append(SliceMeasurement._failed(r, p, method))
                 else:
-                    out.append(SliceMeasurement._from_raw(r, p))
+                    out.append(r)
             if bar is not None:
                 bar.update(len(part))
     finally:

@@ -38,6 +38,18 @@ pub fn measure_slices(
     params: &TapeParams,
     threads: usize,
 ) -> Result<Vec<Result<SliceMeasurement>>> {
+    measure_slices_each(points, offsets, std::slice::from_ref(params), threads)
+}
+
+/// As [`measure_slices`], with settings per slice: `params` holds one
+/// [`TapeParams`] for all slices or one per slice (for example to measure
+/// several versions of a slice with the same detector and raster).
+pub fn measure_slices_each(
+    points: &[[f64; 2]],
+    offsets: &[usize],
+    params: &[TapeParams],
+    threads: usize,
+) -> Result<Vec<Result<SliceMeasurement>>> {
     if offsets.is_empty() || offsets[0] != 0 || *offsets.last().unwrap() != points.len() {
         return Err(invalid(format!(
             "offsets must start at 0 and end at the number of points ({}); got {} offsets",
@@ -48,9 +60,14 @@ pub fn measure_slices(
     if let Some(k) = offsets.windows(2).position(|w| w[1] < w[0]) {
         return Err(invalid(format!("offsets must not decrease (offset {} > offset {})", k, k + 1)));
     }
+    let n = offsets.len() - 1;
+    if params.len() != 1 && params.len() != n {
+        return Err(invalid(format!("{} parameter sets for {n} slices; give one, or one per slice", params.len())));
+    }
     let one = |k: usize| -> Result<SliceMeasurement> {
         let xy = &points[offsets[k]..offsets[k + 1]];
-        catch_unwind(AssertUnwindSafe(|| measure_slice(xy, params))).unwrap_or_else(|e| {
+        let p = &params[if params.len() == 1 { 0 } else { k }];
+        catch_unwind(AssertUnwindSafe(|| measure_slice(xy, p))).unwrap_or_else(|e| {
             let msg = e
                 .downcast_ref::<&str>()
                 .map(|s| s.to_string())
@@ -59,7 +76,6 @@ pub fn measure_slices(
             Err(VdtError::Internal(format!("slice {k}: {msg}")))
         })
     };
-    let n = offsets.len() - 1;
     if threads == 1 || n <= 1 {
         return Ok((0..n).map(one).collect());
     }

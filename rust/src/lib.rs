@@ -34,7 +34,7 @@ pub mod scanning;
 pub mod slice;
 pub mod tape;
 
-pub use batch::measure_slices;
+pub use batch::{measure_slices, measure_slices_each};
 pub use error::{Result, VdtError};
 pub use measurement::{measure_slice, Region, SliceMeasurement};
 pub use slice::Slice;

@@ -1,0 +1,951 @@
+"""Amelioration: gap filling of occluded slices by a fitted ellipse (seed paper, Section 2.2.2).
+
+A slice whose points leave a gap wider than the tape's detector lets the
+detector inside the stem, and the tape reports it ``closed=False``. The paper
+turns such a *non-ideal* slice into a *synthetic ideal* one: it fits an
+ellipse to the recorded points and adds synthetic boundary points along the
+ellipse across the gaps, keeping every recorded point as it is (Figure 3).
+This module provides the three pieces:
+
+- :func:`completeness` grades a slice: angular coverage around a provisional
+  centre, its largest gap compared with the detector's diameter, point
+  density, and a class ``"ideal"`` / ``"medium"`` / ``"low"``.
+- :func:`fit_ellipse` fits an :class:`Ellipse`, either step by step as the
+  paper does (``method="paper"``: farthest pair, perpendicular minor axis,
+  rotation search minimising exact point-to-ellipse distances) or by a
+  direct least-squares fit refined on geometric distances
+  (``method="geometric"``).
+- :func:`fill_gaps` adds the synthetic boundary points and returns a
+  :class:`FilledSlice` whose ``points`` the tape can measure.
+
+Lengths are metres, angles radians unless a name ends in ``_deg``. Angles
+around a centre are measured counter-clockwise from the +x axis.
+
+Example:
+    >>> import numpy as np, vdt
+    >>> from vdt.synthetic import circle
+    >>> from vdt.amelioration import fill_gaps
+    >>> xy = circle(0.15).sample(800, gaps=[(0.0, np.pi / 2)], seed=1)
+    >>> vdt.measure_slice(xy, method="limit").closed
+    False
+    >>> filled = fill_gaps(xy)
+    >>> filled.completeness.grade, filled.filled
+    ('medium', True)
+    >>> m = vdt.measure_slice(filled.points, method="limit")
+    >>> m.closed, abs(m.area / circle(0.15).area - 1) < 0.02
+    (True, True)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from . import _core
+from .tape import _as_points, default_params
+
+__all__ = [
+    "Completeness",
+    "Ellipse",
+    "FilledSlice",
+    "completeness",
+    "fit_ellipse",
+    "fill_gaps",
+    "IDEAL_MIN_COVERAGE",
+    "MEDIUM_MIN_COVERAGE",
+    "COVERAGE_MIN_GAP_DEG",
+    "COVERAGE_STEP_FACTOR",
+]
+
+FloatArray = npt.NDArray[np.float64]
+Grade = Literal["ideal", "medium", "low"]
+FitMethod = Literal["paper", "geometric"]
+
+# --- completeness classes -------------------------------------------------
+#: A slice is "ideal" when the detector can pass none of its gaps and at
+#: least this fraction of the full turn is covered by recorded points.
+IDEAL_MIN_COVERAGE = 0.9
+#: A slice that is not ideal is "medium" when at least this fraction of the
+#: turn is covered (the paper's stems along the bole), else "low" (its
+#: branch bases).
+MEDIUM_MIN_COVERAGE = 0.5
+#: An angular gap between neighbouring points (sorted by angle around the
+#: centre) counts as uncovered when the detector can pass it, or when it is
+#: wider than both this many degrees and ``COVERAGE_STEP_FACTOR`` times the
+#: median angular step. The second rule keeps the ordinary spacing of a
+#: sparse slice from counting as missing.
+COVERAGE_MIN_GAP_DEG = 5.0
+COVERAGE_STEP_FACTOR = 4.0
+
+# --- the paper's fit ----------------------------------------------------------
+#: Step 2 measures the minor axis from the points within this fraction of
+#: the semi-major axis of the minor-axis line (widened if it holds none).
+MINOR_BAND_FRACTION = 0.05
+#: Step 3's rotation grid: -pi/2 to pi/2 (excluded) in steps of pi/180.
+ROTATION_STEPS = 180
+
+# --- exact distance root finding -----------------------------------------------
+# Safeguarded Newton stops at float64 rounding; the cap only bounds the
+# pathological (bisection carries a root 1e-300 away in about 70 steps).
+_MAX_ITER = 200
+
+
+def _finite_points(xy: Any, minimum: int, what: str) -> FloatArray:
+    pts = _as_points(xy)
+    if len(pts) < minimum:
+        raise ValueError(f"{what} needs at least {minimum} points, got {len(pts)}")
+    if not np.all(np.isfinite(pts)):
+        bad = int(np.count_nonzero(~np.isfinite(pts).all(axis=1)))
+        raise ValueError(f"xy holds {bad} point(s) with NaN or inf coordinates; drop them before {what}")
+    return pts
+
+
+def _check_not_collinear(pts: FloatArray, what: str) -> None:
+    c = pts - pts.mean(axis=0)
+    s = np.linalg.svd(c, compute_uv=False)
+    if s[0] == 0.0 or s[1] <= 1e-9 * s[0]:
+        raise ValueError(f"{what}: the points are collinear (or all equal); a cross-section needs a 2D spread")
+
+
+# ----------------------------------------------------------------------------------
+# Exact distance to an ellipse
+# ----------------------------------------------------------------------------------
+
+
+def _foot_local(u: Any, v: Any, a: float, b: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Exact closest point of the axis-aligned ellipse ``x²/a² + y²/b² = 1``
+    (``a >= b > 0``) to the points ``(u, v)`` (arrays of any one shape).
+
+    Returns ``(distance, foot_u, foot_v)``, distance unsigned. By symmetry the
+    work is done in the first quadrant. There the closest point is
+    ``(r0 y0 / (s + r0), y1 / (s + 1))`` with ``r0 = (a/b)²`` and ``s`` the
+    unique root, in ``s > -1``, of the Lagrange condition
+    ``G(s) = (r0 z0 / (s + r0))² + (z1 / (s + 1))² - 1`` (``z = y / axes``).
+    ``G`` is convex and decreasing there and ``[z1 - 1, max(0, |(r0 z0, z1)| - 1)]``
+    brackets the root, so a bracket-safeguarded Newton iteration always
+    converges; ``t = s + 1`` is the variable iterated.
+    """
+    u, v = np.broadcast_arrays(np.asarray(u, dtype=np.float64), np.asarray(v, dtype=np.float64))
+    shape = u.shape
+    y0, y1 = np.abs(u).ravel(), np.abs(v).ravel()
+    x0, x1 = y0.copy(), y1.copy()
+    r0 = (a / b) ** 2
+    rm1 = r0 - 1.0
+
+    # Off the major axis: the general case, solved in place on the points
+    # still iterating (most converge in a handful of steps; the few near the
+    # major axis inside the ellipse, where the root sits decades away from
+    # s = 0, are carried by geometric bisection).
+    idx = np.flatnonzero(y1 > 0.0)
+    z0, z1 = y0[idx] / a, y1[idx] / b
+    n0 = r0 * z0
+    g = z0 * z0 + z1 * z1 - 1.0
+    lo = z1.copy()
+    hi = np.where(g >= 0.0, np.hypot(n0, z1), 1.0)
+    t = np.clip(1.0, lo, hi)  # s = 0: exact on the curve, close to it nearby
+    t_out = t.copy()
+    pos = np.arange(len(idx))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for _ in range(_MAX_ITER):
+            d0 = t + rm1
+            q0 = n0 / d0
+            q1 = z1 / t
+            q0 *= q0
+            q1 *= q1
+            G = q0 + q1 - 1.0
+            dG = -2.0 * (q0 / d0 + q1 / t)
+            d2G = 6.0 * (q0 / (d0 * d0) + q1 / (t * t))
+            np.copyto(lo, t, where=G > 0.0)
+            np.copyto(hi, t, where=G < 0.0)
+            # Halley's step (cubic convergence: 3-4 steps for most points);
+            # outside the bracket it falls back to geometric bisection, which
+            # crosses the decades to a root hugging the pole at t = 0.
+            tn = t - 2.0 * G * dG / (2.0 * dG * dG - G * d2G)
+            bad = ~((tn >= lo) & (tn <= hi))
+            if bad.any():
+                np.copyto(tn, np.sqrt(lo * hi), where=bad)
+            exact = G == 0.0
+            np.copyto(tn, t, where=exact)
+            # A step below 1e-10 t leaves an error near 1e-30 t after a
+            # cubically converging step; a bisection step that small means
+            # the bracket itself is that small.
+            done = exact | (np.abs(tn - t) <= 1e-10 * t)
+            t = tn
+            n_done = int(np.count_nonzero(done))
+            if n_done == len(pos):
+                t_out[pos] = t
+                break
+            # Compact only when it pays: gathers cost as much as the arithmetic.
+            if n_done > len(pos) // 4:
+                t_out[pos[done]] = t[done]
+                keep = ~done
+                pos, t, n0, z1, lo, hi = pos[keep], t[keep], n0[keep], z1[keep], lo[keep], hi[keep]
+        else:
+            t_out[pos] = t
+    x0[idx] = r0 * y0[idx] / (t_out + rm1)
+    x1[idx] = y1[idx] / t_out
+
+    # On the major axis (y1 == 0) the condition degenerates: the closest
+    # point is off the axis for points inside the evolute's cusp, else the
+    # vertex.
+    ax = np.flatnonzero(y1 == 0.0)
+    if len(ax):
+        denom = a * a - b * b
+        xde = a * y0[ax] / denom if denom > 0.0 else np.full(len(ax), 2.0)
+        cusp = xde < 1.0
+        x0[ax] = np.where(cusp, a * xde, a)
+        x1[ax] = np.where(cusp, b * np.sqrt(np.clip(1.0 - xde * xde, 0.0, None)), 0.0)
+
+    dist = np.hypot(x0 - y0, x1 - y1).reshape(shape)
+    return dist, np.copysign(x0.reshape(shape), u), np.copysign(x1.reshape(shape), v)
+
+
+@dataclass(frozen=True)
+class Ellipse:
+    """An ellipse in the plane.
+
+    Attributes:
+        centre: Centre ``(x, y)`` (m).
+        a: Semi-major axis (m), ``a >= b``.
+        b: Semi-minor axis (m), ``b > 0``.
+        angle: Angle of the major axis from the +x axis, counter-clockwise
+            (radians, in ``(-pi/2, pi/2]``).
+        rms: Root-mean-square exact (orthogonal) distance of the fitted points
+            to the ellipse (m); NaN if not fitted to points.
+        method: How it was obtained (``"paper"``, ``"geometric"``, ...).
+    """
+
+    centre: tuple[float, float]
+    a: float
+    b: float
+    angle: float
+    rms: float = float("nan")
+    method: str = ""
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.a) and np.isfinite(self.b) and self.a >= self.b > 0):
+            raise ValueError(f"an ellipse needs finite semi-axes a >= b > 0, got a={self.a!r}, b={self.b!r}")
+
+    def _local(self, xy: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
+        pts = _as_points(xy)
+        c, s = math.cos(self.angle), math.sin(self.angle)
+        dx, dy = pts[:, 0] - self.centre[0], pts[:, 1] - self.centre[1]
+        return c * dx + s * dy, -s * dx + c * dy
+
+    def point_distance(self, xy: npt.ArrayLike, *, signed: bool = False) -> FloatArray:
+        """Exact shortest distance (m) from each point to the ellipse curve.
+
+        Args:
+            xy: Points, shape ``(n, 2)`` (m).
+            signed: Negative inside the ellipse.
+        """
+        u, v = self._local(xy)
+        d, _, _ = _foot_local(u, v, self.a, self.b)
+        if signed:
+            d = np.where((u / self.a) ** 2 + (v / self.b) ** 2 < 1.0, -d, d)
+        return d
+
+    def closest_points(self, xy: npt.ArrayLike) -> FloatArray:
+        """The exact closest point on the ellipse to each point, ``(n, 2)`` (m)."""
+        u, v = self._local(xy)
+        _, fu, fv = _foot_local(u, v, self.a, self.b)
+        return self._world(fu, fv)
+
+    def _world(self, u: FloatArray, v: FloatArray) -> FloatArray:
+        c, s = math.cos(self.angle), math.sin(self.angle)
+        return np.c_[self.centre[0] + c * u - s * v, self.centre[1] + s * u + c * v]
+
+    def sample(self, t: npt.ArrayLike) -> FloatArray:
+        """Points at parameters ``t`` (radians, the eccentric anomaly:
+        ``(a cos t, b sin t)`` in the ellipse's frame), shape ``(len(t), 2)``."""
+        t = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        return self._world(self.a * np.cos(t), self.b * np.sin(t))
+
+    def points(self, n: int) -> FloatArray:
+        """``n`` points equally spaced in the parameter ``t``, counter-clockwise."""
+        return self.sample(np.linspace(0.0, 2.0 * np.pi, n, endpoint=False))
+
+    def parameter_of(self, xy: npt.ArrayLike) -> FloatArray:
+        """Parameter ``t`` in ``[0, 2 pi)`` of each point's closest point on the ellipse."""
+        u, v = self._local(xy)
+        _, fu, fv = _foot_local(u, v, self.a, self.b)
+        return np.mod(np.arctan2(fv / self.b, fu / self.a), 2.0 * np.pi)
+
+    @property
+    def area(self) -> float:
+        """Area ``pi a b`` (m²)."""
+        return math.pi * self.a * self.b
+
+    @property
+    def perimeter(self) -> float:
+        """Perimeter (m), Ramanujan's second approximation (relative error
+        below 4e-5 up to an axis ratio of 10)."""
+        h = ((self.a - self.b) / (self.a + self.b)) ** 2
+        return math.pi * (self.a + self.b) * (1.0 + 3.0 * h / (10.0 + math.sqrt(4.0 - 3.0 * h)))
+
+
+def _normalise_angle(angle: float) -> float:
+    """Angle of an axis (defined modulo pi) in ``(-pi/2, pi/2]``."""
+    out = math.remainder(angle, math.pi)
+    return math.pi / 2 if out <= -math.pi / 2 else out
+
+
+def _make_ellipse(cx: float, cy: float, a: float, b: float, angle: float, pts: FloatArray, method: str) -> Ellipse:
+    a, b = abs(a), abs(b)
+    if b > a:
+        a, b, angle = b, a, angle + math.pi / 2
+    e = Ellipse((float(cx), float(cy)), float(a), float(b), _normalise_angle(angle), method=method)
+    rms = float(np.sqrt(np.mean(e.point_distance(pts) ** 2)))
+    return Ellipse(e.centre, e.a, e.b, e.angle, rms, method)
+
+
+# ----------------------------------------------------------------------------------
+# The paper's fit
+# ----------------------------------------------------------------------------------
+
+
+def _farthest_pair(pts: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The two points farthest apart: rotating calipers over the convex hull
+    (a dense slice's hull holds nearly all its points, so all pairs of hull
+    vertices would cost O(n²) memory and time)."""
+    hull = _core.convex_hull(np.ascontiguousarray(pts))
+    h = len(hull)
+    if h < 3:
+        d2 = np.sum((pts[:, None, :] - pts[None, :, :]) ** 2, axis=-1)
+        i, j = np.unravel_index(int(np.argmax(d2)), d2.shape)
+        p, q = pts[i], pts[j]
+    else:
+        xs, ys = hull[:, 0].tolist(), hull[:, 1].tolist()
+
+        def twice_area(i: int, k: int, m: int) -> float:
+            return (xs[k] - xs[i]) * (ys[m] - ys[i]) - (ys[k] - ys[i]) * (xs[m] - xs[i])
+
+        def dist2(i: int, k: int) -> float:
+            return (xs[i] - xs[k]) ** 2 + (ys[i] - ys[k]) ** 2
+
+        best, pair = -1.0, (0, 1)
+        j = 1
+        for i in range(h):
+            ni = (i + 1) % h
+            # Advance the antipodal vertex while it moves away from edge (i, ni).
+            while twice_area(i, ni, (j + 1) % h) > twice_area(i, ni, j):
+                j = (j + 1) % h
+            for k in (i, ni):
+                d = dist2(k, j)
+                if d > best:
+                    best, pair = d, (k, j)
+        p, q = hull[pair[0]], hull[pair[1]]
+    # Order the pair so the axis direction does not depend on the hull's start.
+    if (q[0], q[1]) < (p[0], p[1]):
+        p, q = q, p
+    return p, q
+
+
+def _paper_fit(pts: FloatArray) -> Ellipse:
+    # Step 1: the long axis is the farthest pair of points; its midpoint is
+    # the centre.
+    p, q = _farthest_pair(pts)
+    centre = 0.5 * (p + q)
+    a = 0.5 * float(np.hypot(*(q - p)))
+    axis_angle = math.atan2(q[1] - p[1], q[0] - p[0])
+    c, s = math.cos(axis_angle), math.sin(axis_angle)
+    d = pts - centre
+    u = c * d[:, 0] + s * d[:, 1]
+    v = -s * d[:, 0] + c * d[:, 1]
+
+    # Step 2: the short axis is perpendicular through the centre; its
+    # half-length on each side is read from the points near that line. Each
+    # point of the band gives b through the ellipse equation with the known a,
+    # so a band of finite width adds no bias; the median resists stray points.
+    # A side without points is mirrored from the other (the paper's p'_{k+1}).
+    width = MINOR_BAND_FRACTION * a
+    while True:
+        band = np.abs(u) <= width
+        if np.any(band & (v != 0.0)) or width >= a:
+            break
+        width *= 2.0
+    ok = band & (np.abs(u) < a)
+    b_i = np.abs(v[ok]) / np.sqrt(1.0 - (u[ok] / a) ** 2)
+    sides = [b_i[v[ok] > 0], b_i[v[ok] < 0]]
+    halves = [float(np.median(x)) for x in sides if len(x)]
+    if not halves:
+        raise ValueError("fit_ellipse: no point lies off the long axis; the points are (nearly) collinear")
+    b = float(np.mean(halves))
+    if not b > 0:
+        raise ValueError("fit_ellipse: the short axis came out zero; the points are (nearly) collinear")
+    a_, b_ = max(a, b), min(a, b)
+
+    # Step 3: with the centre and both axes fixed, the ellipse is turned about
+    # its centre through every orientation from -pi/2 to pi/2 in steps of
+    # pi/180, keeping the one with the least sum of exact distances. Step 1
+    # already suggests an orientation, but on an occluded slice the farthest
+    # pair need not be the true major axis; the search lets the data choose
+    # (and, on a complete slice, lands within half a degree of step 1).
+    thetas = -math.pi / 2 + math.pi / ROTATION_STEPS * np.arange(ROTATION_STEPS)
+    ct, st = np.cos(thetas)[:, None], np.sin(thetas)[:, None]
+    uu = ct * d[:, 0] + st * d[:, 1]
+    vv = -st * d[:, 0] + ct * d[:, 1]
+    dist, _, _ = _foot_local(uu, vv, a_, b_)
+    best = float(thetas[int(np.argmin(dist.sum(axis=1)))])
+    return _make_ellipse(centre[0], centre[1], a_, b_, best, pts, "paper")
+
+
+# ----------------------------------------------------------------------------------
+# The geometric fit
+# ----------------------------------------------------------------------------------
+
+
+def _conic_to_ellipse(coef: FloatArray) -> tuple[float, float, float, float, float] | None:
+    A, B, C, D, E, F = (float(x) for x in coef)
+    if not 4.0 * A * C - B * B > 0.0:
+        return None
+    M = np.array([[2 * A, B], [B, 2 * C]])
+    cx, cy = np.linalg.solve(M, [-D, -E])
+    f0 = F + 0.5 * (D * cx + E * cy)
+    Q = np.array([[A, B / 2], [B / 2, C]])
+    if f0 > 0:  # make the quadratic form positive definite and its value -1 on the curve
+        Q, f0 = -Q, -f0
+    lam, vec = np.linalg.eigh(Q)
+    if not (lam[0] > 0 and f0 < 0):
+        return None
+    a, b = math.sqrt(-f0 / lam[0]), math.sqrt(-f0 / lam[1])
+    angle = math.atan2(vec[1, 0], vec[0, 0])
+    return float(cx), float(cy), a, b, angle
+
+
+def _direct_fit(pts: FloatArray) -> tuple[float, float, float, float, float] | None:
+    """Direct least-squares ellipse (Fitzgibbon's constraint 4AC - B² = 1,
+    solved in Halir and Flusser's numerically stable block form) on points
+    centred and scaled for conditioning."""
+    m = pts.mean(axis=0)
+    scale = float(np.sqrt(np.mean(np.sum((pts - m) ** 2, axis=1))))
+    x, y = ((pts - m) / scale).T
+    D1 = np.c_[x * x, x * y, y * y]
+    D2 = np.c_[x, y, np.ones_like(x)]
+    S1, S2, S3 = D1.T @ D1, D1.T @ D2, D2.T @ D2
+    try:
+        T = -np.linalg.solve(S3, S2.T)
+    except np.linalg.LinAlgError:
+        return None
+    M = S1 + S2 @ T
+    M = np.array([M[2] / 2, -M[1], M[0] / 2])  # C1^-1 M for the constraint matrix C1
+    w, V = np.linalg.eig(M)
+    V = np.real(V)
+    cond = 4 * V[0] * V[2] - V[1] ** 2
+    good = np.flatnonzero(cond > 0)
+    if len(good) == 0:
+        return None
+    a1 = V[:, good[0]]
+    coef = np.r_[a1, T @ a1]
+    out = _conic_to_ellipse(coef)
+    if out is None:
+        return None
+    cx, cy, a, b, angle = out
+    return m[0] + scale * cx, m[1] + scale * cy, scale * a, scale * b, angle
+
+
+def _circle_fit(pts: FloatArray) -> tuple[float, float, float]:
+    """Circle by least squares on geometric distances (algebraic start, then
+    Gauss-Newton): unbiased on a half-covered noise-free arc, unlike the
+    centroid."""
+    m = pts.mean(axis=0)
+    d = pts - m
+    A = np.c_[d, np.ones(len(d))]
+    rhs = np.sum(d * d, axis=1)
+    sol, *_ = np.linalg.lstsq(A, rhs, rcond=None)
+    c = sol[:2] / 2
+    r = math.sqrt(max(sol[2] + c @ c, 0.0))
+    for _ in range(30):
+        diff = d - c
+        rho = np.hypot(diff[:, 0], diff[:, 1])
+        rho = np.where(rho > 0, rho, 1e-300)
+        res = rho - r
+        J = np.c_[-diff / rho[:, None], -np.ones(len(d))]
+        step, *_ = np.linalg.lstsq(J, -res, rcond=None)
+        c = c + step[:2]
+        r = r + step[2]
+        if np.max(np.abs(step)) < 1e-13 * max(abs(r), 1e-12):
+            break
+    return float(m[0] + c[0]), float(m[1] + c[1]), abs(float(r))
+
+
+def _geometric_fit(pts: FloatArray, loss: str, f_scale: float | None) -> Ellipse:
+    from scipy.optimize import least_squares
+
+    m = pts.mean(axis=0)
+    local = pts - m  # georeferenced offsets would cost the fit its precision
+    start = _direct_fit(local)
+    if start is None or not all(np.isfinite(start)):
+        # The direct fit found no ellipse (short or noisy arcs can give a
+        # hyperbola): start from the paper's fit instead.
+        e0 = _paper_fit(local)
+        start = (e0.centre[0], e0.centre[1], e0.a, e0.b, e0.angle)
+
+    def foot(p: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        cx, cy, a, b, th = p
+        c, s = math.cos(th), math.sin(th)
+        dx, dy = local[:, 0] - cx, local[:, 1] - cy
+        u, v = c * dx + s * dy, -s * dx + c * dy
+        # _foot_local wants a >= b: swap the frame when the solver crosses over.
+        if a >= b:
+            dist, fu, fv = _foot_local(u, v, a, b)
+        else:
+            dist, fv, fu = _foot_local(v, u, b, a)
+        return dist, u, v, fu, fv
+
+    def residuals(p: FloatArray) -> FloatArray:
+        dist, u, v, _, _ = foot(p)
+        inside = (u / p[2]) ** 2 + (v / p[3]) ** 2 < 1.0
+        return np.where(inside, -dist, dist)
+
+    def jacobian(p: FloatArray) -> FloatArray:
+        # The derivative of the signed distance to a curve with respect to the
+        # curve's parameters is minus the outward normal at the foot point
+        # dotted with the foot point's own derivative (the foot's motion along
+        # the curve does not change the distance to first order).
+        cx, cy, a, b, th = p
+        _, _, _, fu, fv = foot(p)
+        nu, nv = fu / (a * a), fv / (b * b)
+        nn = np.hypot(nu, nv)
+        nn = np.where(nn > 0, nn, 1.0)
+        nu, nv = nu / nn, nv / nn
+        c, s = math.cos(th), math.sin(th)
+        nx, ny = c * nu - s * nv, s * nu + c * nv
+        return np.c_[-nx, -ny, -nu * fu / a, -nv * fv / b, -(nu * -fv + nv * fu)]
+
+    x0 = np.asarray(start, dtype=np.float64)
+    tiny = 1e-9 * max(x0[2], 1e-9)
+    lower = [-np.inf, -np.inf, tiny, tiny, -np.inf]
+    upper = [np.inf] * 5
+    x0[2], x0[3] = max(x0[2], 2 * tiny), max(x0[3], 2 * tiny)
+    if loss != "linear" and f_scale is None:
+        r0 = residuals(x0)
+        f_scale = max(1.4826 * float(np.median(np.abs(r0 - np.median(r0)))), 1e-5 * x0[2])
+    sol = least_squares(residuals, x0, jac=jacobian, bounds=(lower, upper), loss=loss,
+                        f_scale=1.0 if f_scale is None else f_scale, x_scale="jac",
+                        xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
+    cx, cy, a, b, th = sol.x
+    if not np.all(np.isfinite(sol.x)):
+        raise ValueError("fit_ellipse: the geometric fit diverged; try method='paper'")
+    return _make_ellipse(cx + m[0], cy + m[1], a, b, th, pts, "geometric")
+
+
+def fit_ellipse(
+    xy: npt.ArrayLike,
+    method: FitMethod = "paper",
+    *,
+    loss: Literal["linear", "soft_l1", "huber", "cauchy", "arctan"] = "linear",
+    f_scale: float | None = None,
+) -> Ellipse:
+    """Fits an ellipse to the points of one slice component.
+
+    ``method="paper"`` follows Section 2.2.2 of the seed paper:
+
+    1. The long axis is the farthest pair of points (found on the convex
+       hull); ``a`` is half its length and its midpoint is the centre.
+    2. The short axis is perpendicular to it through the centre. Each point
+       within ``MINOR_BAND_FRACTION * a`` of that line gives
+       ``b = |v| / sqrt(1 - u²/a²)`` (its coordinates ``u`` along and ``v``
+       across the long axis); the median is taken on each side and the two
+       sides averaged, or the one side used alone when the other has no
+       points (the paper's mirrored endpoint ``p'_{k+1}``).
+    3. The rotation: the paper turns the ellipse of step 1-2 about its centre
+       from ``-pi/2`` to ``pi/2`` in steps of ``pi/180`` and keeps the angle
+       with the least sum of exact point-to-ellipse distances (the Lagrange
+       condition of its Equation (8), solved exactly here). Read literally,
+       the angle of step 1 is then only used to place the short axis of step
+       2: centre and axes stay fixed and all 180 orientations are tried, so
+       the result's ``angle`` lies on the 1-degree grid (within half a degree
+       of the true one on a complete ellipse). This lets the data override
+       step 1 when occlusion hid the true major axis.
+
+    Its limits follow from step 1: a gap over an end of the major axis
+    shortens the farthest pair, so ``a`` (and the centre) are then wrong, and
+    range noise lengthens it (the farthest pair picks the outermost noise).
+
+    ``method="geometric"``: a direct least-squares ellipse (Fitzgibbon et al.
+    1999 in the block form of Halir and Flusser 1998), then the centre, axes
+    and angle refined with ``scipy.optimize.least_squares`` on the exact
+    signed orthogonal distances (analytic Jacobian). ``loss`` other than
+    ``"linear"`` makes it robust to stray points; ``f_scale`` (m) is the
+    residual beyond which points are down-weighted, by default 1.4826 times
+    the median absolute deviation of the starting residuals.
+
+    Args:
+        xy: Points ``(n, 2)`` in metres, ``n >= 5``.
+        method: ``"paper"`` or ``"geometric"``.
+        loss: Loss of the geometric refinement (see ``least_squares``).
+        f_scale: Soft threshold of a robust loss (m).
+
+    Returns:
+        The :class:`Ellipse`, with the rms of the exact distances.
+
+    Raises:
+        ValueError: fewer than 5 points, NaN or inf, collinear points, an
+            unknown method.
+        TypeError: non-numeric points.
+    """
+    if method not in ("paper", "geometric"):
+        raise ValueError(f'method must be "paper" or "geometric", got {method!r}')
+    if loss not in ("linear", "soft_l1", "huber", "cauchy", "arctan"):
+        raise ValueError(f"unknown loss {loss!r}; use linear, soft_l1, huber, cauchy or arctan")
+    if f_scale is not None and not (np.isfinite(f_scale) and f_scale > 0):
+        raise ValueError(f"f_scale must be a positive length in metres, got {f_scale!r}")
+    pts = _finite_points(xy, 5, "an ellipse fit")
+    _check_not_collinear(pts, "fit_ellipse")
+    if method == "paper":
+        # Work about the mean so georeferenced coordinates keep their precision.
+        m = pts.mean(axis=0)
+        e = _paper_fit(pts - m)
+        return _make_ellipse(e.centre[0] + m[0], e.centre[1] + m[1], e.a, e.b, e.angle, pts, "paper")
+    return _geometric_fit(pts, loss, f_scale)
+
+
+# ----------------------------------------------------------------------------------
+# Completeness
+# ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Completeness:
+    """How completely the points of a slice cover its outline.
+
+    Attributes:
+        centre: The centre angles are measured around ``(x, y)`` (m).
+        radius: Mean radius of the outline about ``centre`` (m): the fitted
+            circle's radius, or the median distance of the points to a given
+            centre.
+        n_points: Number of points.
+        coverage: Fraction of the full turn covered by recorded points: one
+            minus the angular gaps that are uncovered (passable by the
+            detector, or wider than ``max(COVERAGE_MIN_GAP_DEG,
+            COVERAGE_STEP_FACTOR * median step)``), over 360 degrees.
+        largest_gap_deg: Angle (degrees) of the gap, between points
+            neighbouring in angle, whose chord is longest.
+        largest_gap_chord: That chord (m): the distance between the two
+            points bounding the gap.
+        largest_gap: That gap as ``(start, end)`` (radians, counter-clockwise,
+            ``start`` in ``[0, 2 pi)``, ``end = start + width``).
+        detector_diameter: ``2 (detector_radius + point_radius)`` (m), the
+            widest gap the tape's detector cannot pass.
+        gap_passable: True if some gap's chord exceeds ``detector_diameter``
+            (the tape would report the slice ``closed=False``).
+        passable_gaps: Every such gap as ``(start, end)`` (radians, as above).
+        density: Points per metre of recorded outline,
+            ``n_points / (coverage * 2 pi radius)``.
+        grade: ``"ideal"`` (no passable gap and coverage >=
+            ``IDEAL_MIN_COVERAGE``), ``"medium"`` (coverage >=
+            ``MEDIUM_MIN_COVERAGE``) or ``"low"``.
+    """
+
+    centre: tuple[float, float]
+    radius: float
+    n_points: int
+    coverage: float
+    largest_gap_deg: float
+    largest_gap_chord: float
+    largest_gap: tuple[float, float]
+    detector_diameter: float
+    gap_passable: bool
+    passable_gaps: tuple[tuple[float, float], ...]
+    density: float
+    grade: Grade
+
+    @property
+    def ideal(self) -> bool:
+        """``grade == "ideal"``."""
+        return self.grade == "ideal"
+
+
+@dataclass(frozen=True)
+class _Gaps:
+    start: FloatArray  # angle of the point opening each gap, radians in [0, 2 pi)
+    width: FloatArray  # angular width, radians
+    chord: FloatArray  # m
+    first: npt.NDArray[np.intp]  # index of the point opening the gap (counter-clockwise)
+    second: npt.NDArray[np.intp]  # index of the point closing it
+
+
+def _angular_gaps(pts: FloatArray, centre: tuple[float, float]) -> _Gaps:
+    ang = np.mod(np.arctan2(pts[:, 1] - centre[1], pts[:, 0] - centre[0]), 2.0 * np.pi)
+    order = np.argsort(ang, kind="stable")
+    sa = ang[order]
+    nxt = np.roll(order, -1)
+    width = np.diff(np.r_[sa, sa[0] + 2.0 * np.pi])
+    chord = np.hypot(*(pts[nxt] - pts[order]).T)
+    return _Gaps(sa, width, chord, order, nxt)
+
+
+def _detector(pts: FloatArray, detector_radius: float | None, point_radius: float) -> dict[str, float]:
+    if detector_radius is not None and not (np.isfinite(detector_radius) and detector_radius > 0):
+        raise ValueError(f"detector_radius must be a positive length in metres, got {detector_radius!r}")
+    return default_params(pts, detector_radius=detector_radius, point_radius=point_radius)
+
+
+def _grade(pts: FloatArray, centre: tuple[float, float], radius: float, params: dict[str, float]) -> tuple[Completeness, _Gaps]:
+    gaps = _angular_gaps(pts, centre)
+    diameter = 2.0 * (params["detector_radius"] + params["point_radius"])
+    passable = gaps.chord > diameter
+    threshold = max(math.radians(COVERAGE_MIN_GAP_DEG), COVERAGE_STEP_FACTOR * float(np.median(gaps.width)))
+    uncovered = passable | (gaps.width > threshold)
+    coverage = float(np.clip(1.0 - gaps.width[uncovered].sum() / (2.0 * np.pi), 0.0, 1.0))
+    k = int(np.argmax(gaps.chord))
+    grade: Grade
+    if not passable.any() and coverage >= IDEAL_MIN_COVERAGE:
+        grade = "ideal"
+    elif coverage >= MEDIUM_MIN_COVERAGE:
+        grade = "medium"
+    else:
+        grade = "low"
+    outline = coverage * 2.0 * np.pi * radius
+    interval = lambda i: (float(gaps.start[i]), float(gaps.start[i] + gaps.width[i]))  # noqa: E731
+    comp = Completeness(
+        centre=(float(centre[0]), float(centre[1])),
+        radius=float(radius),
+        n_points=len(pts),
+        coverage=coverage,
+        largest_gap_deg=math.degrees(float(gaps.width[k])),
+        largest_gap_chord=float(gaps.chord[k]),
+        largest_gap=interval(k),
+        detector_diameter=diameter,
+        gap_passable=bool(passable.any()),
+        passable_gaps=tuple(interval(i) for i in np.flatnonzero(passable)),
+        density=float(len(pts) / outline) if outline > 0 else 0.0,
+        grade=grade,
+    )
+    return comp, gaps
+
+
+def completeness(
+    xy: npt.ArrayLike,
+    *,
+    detector_radius: float | None = None,
+    centre: tuple[float, float] | None = None,
+    point_radius: float = 0.0005,
+) -> Completeness:
+    """Grades how completely a slice component's points cover its outline.
+
+    The provisional centre is, unless given, the centre of a circle fitted by
+    least squares on geometric distances: on a noise-free arc it is exact
+    however little of the turn is covered (the centroid of the points is
+    pulled toward the visible side). Points are sorted by angle around it and
+    the gaps between angular neighbours are measured: in angle, and by the
+    chord between the two points bounding them, which is what the tape's
+    detector has to pass through.
+
+    Args:
+        xy: Points ``(n, 2)`` in metres, ``n >= 3``.
+        detector_radius: The tape's detector radius (m); default the tape's own
+            rule (:func:`vdt.tape.default_params`).
+        centre: Centre ``(x, y)`` (m) to measure angles around.
+        point_radius: Radius of each point's disc in the tape (m).
+
+    Returns:
+        The :class:`Completeness`; see its attributes for the definitions and
+        the module constants for the class thresholds.
+
+    Raises:
+        ValueError: fewer than 3 points, NaN or inf, collinear points, a
+            non-positive detector radius.
+    """
+    pts = _finite_points(xy, 3, "completeness")
+    _check_not_collinear(pts, "completeness")
+    params = _detector(pts, detector_radius, point_radius)
+    if centre is None:
+        m = pts.mean(axis=0)
+        cx, cy, radius = _circle_fit(pts - m)
+        c = (cx + m[0], cy + m[1])
+    else:
+        c = (float(centre[0]), float(centre[1]))
+        if not (np.isfinite(c[0]) and np.isfinite(c[1])):
+            raise ValueError(f"centre must be finite (x, y) in metres, got {centre!r}")
+        radius = float(np.median(np.hypot(pts[:, 0] - c[0], pts[:, 1] - c[1])))
+    return _grade(pts, c, radius, params)[0]
+
+
+# ----------------------------------------------------------------------------------
+# Gap filling
+# ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FilledSlice:
+    """A slice with its passable gaps closed by synthetic boundary points.
+
+    Attributes:
+        points: ``(n + m, 2)`` points (m): the ``n`` recorded ones first,
+            unchanged and in their order, then the ``m`` synthetic ones.
+        synthetic: Boolean mask, True for the synthetic points.
+        ellipse: The fitted ellipse the synthetic points lie on (apart from
+            the short links from each gap's last recorded point to its
+            breakpoint).
+        completeness: The slice's :class:`Completeness` before filling,
+            measured around the ellipse's centre.
+        gaps: The gaps filled, as ``(start, end)`` angles around the
+            ellipse's centre (radians, counter-clockwise, ``start`` in
+            ``[0, 2 pi)``, ``end = start + width``), from the last recorded
+            point before each gap to the first after it.
+        spacing: Spacing of the synthetic points (m).
+        filled: True if any synthetic point was added.
+    """
+
+    points: FloatArray
+    synthetic: npt.NDArray[np.bool_]
+    ellipse: Ellipse
+    completeness: Completeness
+    gaps: tuple[tuple[float, float], ...]
+    spacing: float
+    filled: bool
+
+    @property
+    def recorded(self) -> FloatArray:
+        """The recorded points, ``points[~synthetic]``."""
+        return self.points[~self.synthetic]
+
+
+def _arc(e: Ellipse, t0: float, t1: float, spacing: float) -> FloatArray:
+    """Points along the ellipse from parameter ``t0`` to ``t1 >= t0``, both
+    ends included, equally spaced in arc length at most ``spacing`` apart."""
+    m = max(64, int(math.ceil((t1 - t0) * 512)))
+    t = np.linspace(t0, t1, m + 1)
+    p = e.sample(t)
+    s = np.r_[0.0, np.cumsum(np.hypot(*np.diff(p, axis=0).T))]
+    k = max(1, int(math.ceil(s[-1] / spacing * 1.02)))  # 2% margin: the dense polygon is shorter than the arc
+    return e.sample(np.interp(np.linspace(0.0, s[-1], k + 1), s, t))
+
+
+def _link(p: FloatArray, q: FloatArray, spacing: float) -> FloatArray:
+    """Points strictly between ``p`` and ``q`` on the segment, at most ``spacing`` apart."""
+    k = int(math.ceil(float(np.hypot(*(q - p))) / spacing))
+    if k <= 1:
+        return np.empty((0, 2))
+    f = np.arange(1, k)[:, None] / k
+    return p + (q - p) * f
+
+
+def _breakpoint(e: Ellipse, p: FloatArray, t_foot: float, direction: float, buffer: float, limit: float) -> float:
+    """Parameter where the ellipse, followed from ``p``'s foot point in
+    ``direction`` (+1 counter-clockwise), leaves the buffer of radius
+    ``buffer`` around the recorded point ``p`` (the paper's Figure 3e); at
+    most ``limit`` radians of parameter away."""
+    t = t_foot + direction * np.linspace(0.0, limit, 2049)
+    d = np.hypot(*(e.sample(t) - p).T)
+    out = np.flatnonzero(d >= buffer)
+    return float(t[out[0]]) if len(out) else float(t_foot + direction * limit)
+
+
+def fill_gaps(
+    xy: npt.ArrayLike,
+    *,
+    method: FitMethod = "paper",
+    detector_radius: float | None = None,
+    spacing: float | None = None,
+    buffer: float | None = None,
+    point_radius: float = 0.0005,
+    loss: Literal["linear", "soft_l1", "huber", "cauchy", "arctan"] = "linear",
+) -> FilledSlice:
+    """Closes every gap of a slice the tape's detector could pass with
+    synthetic boundary points along a fitted ellipse (the paper's amelioration).
+
+    1. An ellipse is fitted (:func:`fit_ellipse` with ``method``).
+    2. Points are sorted by angle around its centre; a gap between angular
+       neighbours whose chord exceeds the detector's diameter
+       ``2 (detector_radius + point_radius)`` is filled. If there is none
+       (every ideal slice, and any slice the tape closes as it is) the slice
+       is returned unchanged.
+    3. Breakpoints (Figure 3e): from the foot point on the ellipse of the
+       last recorded point on each side of the gap, the ellipse is followed
+       into the gap until it leaves a buffer of radius ``buffer`` around that
+       point; that point of the ellipse is the breakpoint.
+    4. Synthetic points are added on the straight link from each bounding
+       recorded point to its breakpoint (Figure 3f) and along the ellipse
+       between the two breakpoints (Figure 3g), at most ``spacing`` apart.
+
+    Recorded points are never moved, dropped or reordered.
+
+    Args:
+        xy: Points ``(n, 2)`` in metres, ``n >= 5``.
+        method: Ellipse fit, ``"paper"`` or ``"geometric"``.
+        detector_radius: The detector the slice will be measured with (m);
+            default the tape's own rule (:func:`vdt.tape.default_params`).
+        spacing: Spacing of the synthetic points (m). Default half the
+            smaller of the slice's own spacing (``default_params``) and the
+            detector radius: the detector then cannot pass between synthetic
+            points even when the tape re-derives a smaller detector from the
+            filled slice (its rule never goes below 1.5 times the spacing).
+        buffer: Radius of the buffer around a gap's last recorded points (m);
+            default the detector radius.
+        point_radius: Radius of each point's disc in the tape (m).
+        loss: Loss of the geometric fit (see :func:`fit_ellipse`).
+
+    Returns:
+        The :class:`FilledSlice`.
+
+    Raises:
+        ValueError: fewer than 5 points, NaN or inf, collinear points, an
+            unknown method, a non-positive radius, spacing or buffer, or a
+            spacing the detector could pass.
+    """
+    if method not in ("paper", "geometric"):
+        raise ValueError(f'method must be "paper" or "geometric", got {method!r}')
+    pts = _finite_points(xy, 5, "gap filling")
+    _check_not_collinear(pts, "fill_gaps")
+    params = _detector(pts, detector_radius, point_radius)
+    R = params["detector_radius"]
+    diameter = 2.0 * (R + params["point_radius"])
+    if spacing is None:
+        spacing = 0.5 * min(params["spacing"], R) if params["spacing"] > 0 else 0.5 * R
+    elif not (np.isfinite(spacing) and 0 < spacing < diameter):
+        raise ValueError(f"spacing must be positive and below the detector's diameter {diameter:.4g} m, got {spacing!r}")
+    if buffer is None:
+        buffer = R
+    elif not (np.isfinite(buffer) and buffer > 0):
+        raise ValueError(f"buffer must be a positive length in metres, got {buffer!r}")
+
+    e = fit_ellipse(pts, method, loss=loss)
+    radius = float(np.median(np.hypot(pts[:, 0] - e.centre[0], pts[:, 1] - e.centre[1])))
+    comp, gaps = _grade(pts, e.centre, radius, params)
+    todo = np.flatnonzero(gaps.chord > diameter)
+    if len(todo) == 0:
+        return FilledSlice(pts, np.zeros(len(pts), dtype=bool), e, comp, (), float(spacing), False)
+
+    two_pi = 2.0 * np.pi
+    t_all = e.parameter_of(pts)
+    # Parameter of a polar angle around the centre (for sanity checks on the
+    # feet's order): the point at polar angle phi has tan t = (a/b) tan phi'.
+    def t_of_polar(phi: float) -> float:
+        ph = phi - e.angle
+        return math.atan2(e.a * math.sin(ph), e.b * math.cos(ph))
+
+    pieces: list[FloatArray] = []
+    filled: list[tuple[float, float]] = []
+    for g in todo:
+        i, j = int(gaps.first[g]), int(gaps.second[g])
+        p, q = pts[i], pts[j]
+        tp = float(t_all[i])
+        tq = tp + float(np.mod(t_all[j] - tp, two_pi))
+        expected = float(np.mod(t_of_polar(gaps.start[g] + gaps.width[g]) - t_of_polar(gaps.start[g]), two_pi))
+        if tq - tp - expected > np.pi:
+            # The feet swapped order (a bounding point far off a poor fit):
+            # the counter-clockwise arc would run round the whole ellipse.
+            tq -= two_pi
+        if tq > tp:
+            half = 0.5 * (tq - tp)
+            bp = _breakpoint(e, p, tp, +1.0, buffer, half)
+            bq = _breakpoint(e, q, tq, -1.0, buffer, half)
+            if bq < bp:  # the buffers overlap across a short arc: fill foot to foot
+                bp, bq = tp, tq
+            arc = _arc(e, bp, bq, spacing)
+            pieces += [_link(p, arc[0], spacing), arc, _link(arc[-1], q, spacing)]
+        else:
+            pieces.append(_link(p, q, spacing))
+        filled.append((float(gaps.start[g]), float(gaps.start[g] + gaps.width[g])))
+
+    synth = np.concatenate(pieces) if pieces else np.empty((0, 2))
+    out = np.concatenate([pts, synth])
+    mask = np.r_[np.zeros(len(pts), dtype=bool), np.ones(len(synth), dtype=bool)]
+    return FilledSlice(out, mask, e, comp, tuple(filled), float(spacing), bool(len(synth)))
