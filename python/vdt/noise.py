@@ -37,6 +37,9 @@ MAX_NEIGHBOURS = 160
 #: Smallest and largest fit window, as metres and as a fraction of the slice's extent.
 MIN_WINDOW = 0.008
 MAX_WINDOW_FRACTION = 0.25
+#: Width of the local fits in noise sigmas: wide enough to average the noise
+#: across the surface, narrow enough to follow its shape.
+WINDOW_SIGMAS = 6.0
 
 
 @dataclass(frozen=True)
@@ -125,7 +128,7 @@ def fit_surface(xy: npt.ArrayLike) -> SurfaceFit:
         proj, normal, res = _local_fit(xy, tree, k, window)
         # Residuals of a 3-parameter fit to k points fall short of the noise.
         sigma = _robust_sigma(res) * np.sqrt(k / max(k - 3, 1))
-        window = float(np.clip(6 * sigma, MIN_WINDOW, MAX_WINDOW_FRACTION * extent))
+        window = float(np.clip(WINDOW_SIGMAS * sigma, MIN_WINDOW, MAX_WINDOW_FRACTION * extent))
     return SurfaceFit(proj, normal, res, float(sigma), window)
 
 

@@ -319,16 +319,24 @@ def _pratt(p: FloatArray) -> tuple[float, float, float]:
     q = p / s
     z = np.einsum("ij,ij->i", q, q)
     Z = np.c_[z, q, np.ones(len(q))]
+    if len(q) < 4:
+        # Three points: Z has a null space, and its vector is the exact circle.
+        return _circle_from_algebraic(np.linalg.svd(Z)[2][-1], s)
     _, sv, vt = np.linalg.svd(Z, full_matrices=False)
     if sv[-1] <= 1e-12 * sv[0]:
         # The points lie exactly on a circle: the null vector is the fit.
         return _circle_from_algebraic(vt[-1], s)
     Y = vt.T @ np.diag(sv) @ vt
     b_inv = np.array([[0, 0, 0, -0.5], [0, 1, 0, 0], [0, 0, 1, 0], [-0.5, 0, 0, 0]])
-    eta, w = np.linalg.eigh(Y @ b_inv @ Y)
-    k = int(np.argmax(eta > 0))  # eigh sorts ascending; exactly one eta is negative
-    a = vt.T @ ((vt @ w[:, k]) / sv)
-    return _circle_from_algebraic(a, s)
+    _, w = np.linalg.eigh(Y @ b_inv @ Y)
+    a = vt.T @ ((vt @ w) / sv[:, None])  # one candidate per column
+    # Of the candidates meeting the constraint (a^T B a > 0), the smallest
+    # objective. Choosing by the sign of eta instead fails on near-exact
+    # points, where the wanted eta is ~1e-20 and may round below zero.
+    B = np.array([[0, 0, 0, -2], [0, 1, 0, 0], [0, 0, 1, 0], [-2, 0, 0, 0]], dtype=float)
+    q = np.einsum("ik,ij,jk->k", a, B, a)
+    obj = np.where(q > 0, np.sum((Z @ a) ** 2, axis=0) / np.where(q > 0, q, 1.0), np.inf)
+    return _circle_from_algebraic(a[:, int(np.argmin(obj))], s)
 
 
 def _lm(p: FloatArray, start: tuple[float, float, float] | None = None,
