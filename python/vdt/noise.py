@@ -67,8 +67,13 @@ class SurfaceFit:
 
 
 def _local_fit(xy: npt.NDArray[np.float64], tree: cKDTree, k: int, window: float):
+    """Per point, a weighted quadratic fit of its ``k`` nearest neighbours in
+    the frame of their principal axes. Returns the projected points, the
+    unit normals of the fits there, and the residuals scaled to the noise's
+    own variance (a residual of a fit that includes its point is smaller
+    than the noise by a factor known from the fit's hat matrix)."""
     _, idx = tree.query(xy, k=k)
-    nb = xy[idx]  # (n, k, 2)
+    nb = xy[idx]  # (n, k, 2); the point itself is its own nearest neighbour, column 0
     c = nb.mean(axis=1)
     q = nb - c[:, None, :]
     cov = np.einsum("nki,nkj->nij", q, q)
@@ -78,22 +83,33 @@ def _local_fit(xy: npt.NDArray[np.float64], tree: cKDTree, k: int, window: float
     ys = np.einsum("nki,ni->nk", q, nrm)
     w = np.exp(-0.5 * (xs / (window / 2)) ** 2)
     a = np.stack([np.ones_like(xs), xs, xs * xs], axis=-1)  # (n, k, 3)
-    ata = np.einsum("nk,nki,nkj->nij", w, a, a) + 1e-18 * np.eye(3)
-    aty = np.einsum("nk,nki,nk->ni", w, a, ys)
-    coef = np.linalg.solve(ata, aty[..., None])[..., 0]
-    d = xy - c
-    xi, yi = np.einsum("ni,ni->n", d, t), np.einsum("ni,ni->n", d, nrm)
+    ata_inv = np.linalg.inv(np.einsum("nk,nki,nkj->nij", w, a, a) + 1e-18 * np.eye(3))
+    coef = np.einsum("nij,nk,nkj,nk->ni", ata_inv, w, a, ys)
+    xi, yi = xs[:, 0], ys[:, 0]
     yf = coef[:, 0] + coef[:, 1] * xi + coef[:, 2] * xi * xi
+    # Hat-matrix row of the point: var(residual) = sigma^2 * sum_j (delta_0j - H_0j)^2.
+    h = np.einsum("ni,nij,nkj,nk->nk", a[:, 0, :], ata_inv, a, w)
+    h[:, 0] -= 1.0
+    shrink = np.sqrt(np.maximum(np.einsum("nk,nk->n", h, h), 1e-12))
     # The normal of the fitted curve at the point, not of the chord.
     slope = coef[:, 1] + 2 * coef[:, 2] * xi
     normal = nrm - slope[:, None] * t
     normal /= np.linalg.norm(normal, axis=1)[:, None]
     proj = c + t * xi[:, None] + nrm * yf[:, None]
-    return proj, normal, yi - yf
+    return proj, normal, (yi - yf) / shrink
 
 
 def _robust_sigma(r: npt.NDArray[np.float64]) -> float:
-    return float(1.4826 * np.median(np.abs(r - np.median(r))))
+    """Standard deviation of the residuals within 3 robust sigmas (MAD) of
+    their median, rescaled for the clipping: as robust to stray points as the
+    MAD, and nearly as efficient as the plain standard deviation."""
+    med = np.median(r)
+    mad = 1.4826 * np.median(np.abs(r - med))
+    if mad == 0.0:
+        return 0.0
+    kept = r[np.abs(r - med) < 3.0 * mad]
+    # A Gaussian cut at +-3 sigma keeps 97.3 % of its variance.
+    return float(np.std(kept) / np.sqrt(0.97334))
 
 
 def _neighbours_for(window: float, n: int, extent: float) -> int:
@@ -126,8 +142,7 @@ def fit_surface(xy: npt.ArrayLike) -> SurfaceFit:
     for _ in range(2):
         k = _neighbours_for(window, n, extent)
         proj, normal, res = _local_fit(xy, tree, k, window)
-        # Residuals of a 3-parameter fit to k points fall short of the noise.
-        sigma = _robust_sigma(res) * np.sqrt(k / max(k - 3, 1))
+        sigma = _robust_sigma(res)
         window = float(np.clip(WINDOW_SIGMAS * sigma, MIN_WINDOW, MAX_WINDOW_FRACTION * extent))
     return SurfaceFit(proj, normal, res, float(sigma), window)
 

@@ -18,7 +18,8 @@ a short piece of stem, ``(n, 3)`` with x, y, z in metres (z up).
       Seeded RANSAC on 3-point circles, then ``"lm"`` on the inliers.
   ``"hough"``
       Hough transform over centre and radius, coarse to fine, with a
-      quadratic sub-cell refinement of the peak.
+      sub-cell refinement of the peak (the centroid of its top votes);
+      optionally polished by geometric least squares on the points near it.
   ``"hull"``
       Not a fit: the convex-hull girth. ``diameter`` is hull perimeter / pi,
       what a diameter tape wrapped round the points reads.
@@ -480,12 +481,11 @@ def _hough(p: FloatArray, cell: float | None, r_min: float | None, r_max: float 
     if r_max <= r_min:
         raise ValueError(f"r_max ({r_max:g} m) must be larger than r_min ({r_min:g} m)")
     band = 2.0 * h if band is None else float(band)
-    # Coarse to fine, zooming 3x per level: cells 27 h over the bounding box
+    # Coarse to fine, zooming 3x per level: cells 9 h over the bounding box
     # grown by 0.75 D (centres of arcs down to about 90 degrees) on at most 400
-    # points, then 9 h, 3 h and h in windows of +-5 cells round the previous
-    # peak. One fine accumulator over the whole search box would need ~1000x
-    # the votes.
-    H = 27.0 * h
+    # points, then 3 h and h in windows of +-5 cells round the previous peak.
+    # One fine accumulator over the whole search box would need ~400x the votes.
+    H = 9.0 * h
     margin = 0.75 * D
     gx = np.arange(lo[0] - margin, hi[0] + margin + H, H)
     gy = np.arange(lo[1] - margin, hi[1] + margin + H, H)
@@ -498,9 +498,9 @@ def _hough(p: FloatArray, cell: float | None, r_min: float | None, r_max: float 
     cx, cy, r = gx[i], gy[j], r0 + k * H
     span = 5
     last = np.array([span, span, span])
-    for level in (1, 2, 3):
+    for level in (1, 2):
         H = H / 3.0
-        q = _subsample(p, max_points if level == 3 else min(1000, max_points))
+        q = _subsample(p, max_points if level == 2 else min(1000, max_points))
         # On an arc the accumulator has a ridge (centre towards the arc, radius
         # smaller) that is flat at coarse cells, so the previous peak may be off
         # along it: a peak on the window's border moves the window there.
@@ -669,7 +669,8 @@ def _initial_cylinder(p: FloatArray) -> tuple[FloatArray, FloatArray, float]:
     for u in vt:
         e1, e2 = _frame(u)
         q = np.c_[p @ e1, p @ e2]
-        if _spreads(q - q.mean(axis=0))[1] <= 1e-8 * _spreads(q - q.mean(axis=0))[0]:
+        sp = _spreads(q - q.mean(axis=0))
+        if sp[1] <= 1e-8 * sp[0]:
             continue
         cx, cy, r = _taubin(q)
         score = float(np.sqrt(np.mean(_residuals(q, cx, cy, r) ** 2))) / max(r, 1e-300)

@@ -1,0 +1,52 @@
+"""Noise estimation and compensation against shapes with known noise."""
+
+import numpy as np
+import pytest
+
+import vdt
+from vdt.noise import fit_surface, renoise
+from vdt.synthetic import buttressed, circle, ellipse, lobed
+
+
+@pytest.mark.parametrize("shape", [circle(0.12), lobed(0.13, 0.1, 5), buttressed(0.2)], ids=lambda s: s.name)
+@pytest.mark.parametrize("sigma", [0.002, 0.008])
+def test_noise_is_estimated_from_the_points(shape, sigma):
+    fit = fit_surface(shape.sample(int(shape.perimeter / 0.002), noise=sigma, seed=2))
+    assert fit.sigma == pytest.approx(sigma, rel=0.1)
+
+
+def test_denoised_points_lie_closer_to_the_true_surface():
+    xy = circle(0.12).sample(400, noise=0.004, seed=1)
+    fit = fit_surface(xy)
+    before = np.abs(np.hypot(*xy.T) - 0.12).std()
+    after = np.abs(np.hypot(*fit.points.T) - 0.12).std()
+    assert after < before / 2.5
+    assert np.allclose(np.linalg.norm(fit.normals, axis=1), 1.0)
+
+
+def test_noise_free_points_are_left_as_they_are():
+    xy = ellipse(0.15, 0.1).sample(1500)
+    fit = fit_surface(xy)
+    assert fit.sigma < 1e-5
+    assert np.abs(renoise(fit) - xy).max() < 1e-4
+    comp = vdt.measure_slice(xy, method="limit")
+    raw = vdt.measure_slice(xy, method="limit", noise="off")
+    assert comp.girth_diameter == pytest.approx(raw.girth_diameter, abs=2e-4)
+
+
+@pytest.mark.parametrize("shape", [circle(0.12), ellipse(0.16, 0.11, 0.4), lobed(0.13, 0.1, 5)], ids=lambda s: s.name)
+def test_compensation_removes_the_noise_bias_of_the_tape(shape):
+    xy = shape.sample(int(shape.perimeter / 0.002), noise=0.004, seed=3)
+    off = vdt.measure_slice(xy, method="limit", noise="off")
+    on = vdt.measure_slice(xy, method="limit")
+    # Raw: about +3 sigma in diameter. Compensated: within 3 mm of the tape truth.
+    assert off.girth_diameter - shape.tape_diameter > 0.008
+    assert abs(on.girth_diameter - shape.tape_diameter) < 0.003
+    assert on.area == pytest.approx(shape.area, rel=0.02)
+    assert on.noise_info.mode == "compensate" and on.noise_info.correction is not None
+    assert on.noise_info.sigma == pytest.approx(0.004, rel=0.1)
+
+
+def test_noise_mode_is_checked():
+    with pytest.raises(ValueError, match="noise must be"):
+        vdt.measure_slice(circle(0.1).sample(300), noise="median")
