@@ -14,14 +14,25 @@ True
 """
 
 from ._core import __version__
-from .measurement import Region, SliceMeasurement, TapeDiagnostics
-from .tape import measure_slice, measure_slices
+from .measurement import NoiseInfo, Region, SliceMeasurement, TapeDiagnostics
+from .pointcloud import PointCloud
+from .reference import CIRCLE_METHODS, CYLINDER_METHODS, CircleFit, CylinderFit, fit_circle, fit_cylinder
+from .tape import default_params, measure_slice, measure_slices
 
 __all__ = [
+    "CIRCLE_METHODS",
+    "CYLINDER_METHODS",
+    "CircleFit",
+    "CylinderFit",
+    "NoiseInfo",
+    "PointCloud",
     "Region",
     "SliceMeasurement",
     "TapeDiagnostics",
     "__version__",
+    "default_params",
+    "fit_circle",
+    "fit_cylinder",
     "measure_slice",
     "measure_slices",
 ]

@@ -301,7 +301,8 @@ class RubberPreset:
         tilt: Stem tilt (deg), gamma distributed, clipped to ``max_tilt``.
         n_branches: Range of the number of primary branches.
         twigs: Mean number of twigs per primary branch (Poisson).
-        lobe_amplitude, eccentricity: Upper bounds of the stem shape terms.
+        lobe_amplitude, flute_amplitude, eccentricity: Upper bounds of the
+            stem shape terms (3-5 lobes, 10-16 flutes, an ellipse).
         buttresses: Buttress count range and maximal reach (relative to R).
         bark: Bark roughness rms (m).
         leaf_density: Leaves per metre of leafy axis.
@@ -321,7 +322,10 @@ class RubberPreset:
     twigs: float = 3.0
     max_tilt: float = 25.0
     lobe_amplitude: float = 0.03
+    flute_amplitude: float = 0.006
     eccentricity: float = 0.25
+    min_lobe_amplitude: float = 0.0
+    min_eccentricity: float = 0.0
     buttresses: tuple[int, int, float] = (0, 0, 0.0)
     bark: float = 0.0015
     leaf_density: float = 300.0
@@ -347,6 +351,17 @@ PRESETS: dict[str, RubberPreset] = {
         n_branches=(10, 15), twigs=4.0, lobe_amplitude=0.04, eccentricity=0.3,
         buttresses=(3, 5, 0.3), bark=0.002, bend=(30.0, 60.0), max_length=2.0,
     ),
+}
+
+
+#: Stem shape classes for :func:`plot`: overrides of a preset's shape terms.
+STEM_SHAPES: dict[str, dict[str, Any]] = {
+    "preset": {},
+    "circular": {"lobe_amplitude": 0.0, "flute_amplitude": 0.0, "eccentricity": 0.0, "buttresses": (0, 0, 0.0)},
+    "elliptic": {"lobe_amplitude": 0.0, "flute_amplitude": 0.0, "eccentricity": 0.6, "min_eccentricity": 0.35,
+                 "buttresses": (0, 0, 0.0)},
+    "lobed": {"lobe_amplitude": 0.12, "min_lobe_amplitude": 0.08, "eccentricity": 0.0, "buttresses": (0, 0, 0.0)},
+    "buttressed": {"buttresses": (3, 5, 0.6)},
 }
 
 
@@ -377,13 +392,14 @@ def _rubber_tree(
     # rows run N-S: trees lean out into the alleys, east or west
     lean_az = float(rng.choice([0.0, 180.0]) + rng.normal(0.0, 40.0))
     n_butt = int(rng.integers(p.buttresses[0], p.buttresses[1] + 1))
-    lobes = ((int(rng.integers(3, 6)), float(rng.uniform(0, p.lobe_amplitude)), float(rng.uniform(0, 360))),
-             (int(rng.integers(10, 17)), float(rng.uniform(0, 0.006)), float(rng.uniform(0, 360))))
+    lobes = ((int(rng.integers(3, 6)), float(rng.uniform(p.min_lobe_amplitude, p.lobe_amplitude)),
+              float(rng.uniform(0, 360))),
+             (int(rng.integers(10, 17)), float(rng.uniform(0, p.flute_amplitude)), float(rng.uniform(0, 360))))
     stem = Stem(
         xy[0], xy[1], z, length=length, radius=0.5 * dbh,
         lean_deg=tilt, lean_azimuth_deg=lean_az % 360.0, lean_recovery=float(rng.uniform(0.2, 0.6)),
         sweep=float(rng.uniform(0.0, 0.01) * length), sweep_azimuth_deg=float(rng.uniform(0, 360)),
-        eccentricity=float(rng.uniform(0, p.eccentricity)), ellipse_angle_deg=float(rng.uniform(0, 180)),
+        eccentricity=float(rng.uniform(p.min_eccentricity, p.eccentricity)), ellipse_angle_deg=float(rng.uniform(0, 180)),
         lobes=lobes,
         buttresses=n_butt, buttress_reach=float(rng.uniform(0.3, 1.0) * p.buttresses[2]),
         buttress_height=float(rng.uniform(0.8, 1.5)), buttress_phase_deg=float(rng.uniform(0, 360)),
@@ -458,6 +474,7 @@ def plot(
     roughness: float = 0.05,
     margin: float = 6.0,
     resolution: MeshResolution | None = None,
+    stem_shape: str = "preset",
 ) -> Scene:
     """A plot of rubber trees with exact truth.
 
@@ -483,10 +500,17 @@ def plot(
         roughness: Terrain bump amplitude sd (m).
         margin: Ground beyond the outermost stems (m), room for scanners.
         resolution: Mesh resolution (:class:`MeshResolution`).
+        stem_shape: ``"preset"`` (the preset's mix), or one class for every
+            stem (:data:`STEM_SHAPES`): ``"circular"`` (bark relief only),
+            ``"elliptic"`` (eccentricity 0.35 to 0.6), ``"lobed"`` (3 to 5
+            lobes of up to 12 %, non-convex), ``"buttressed"`` (3 to 5
+            buttresses reaching up to 0.6 radii, fading by 1 to 1.6 m).
     """
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; choose one of {sorted(PRESETS)}")
-    p = PRESETS[preset]
+    if stem_shape not in STEM_SHAPES:
+        raise ValueError(f"unknown stem_shape {stem_shape!r}; choose one of {list(STEM_SHAPES)}")
+    p = replace(PRESETS[preset], **STEM_SHAPES[stem_shape])
     res = resolution or MeshResolution()
     layout = layout or ("free" if positions is not None else "paper")
     # independent streams: changing the understory or the count of trees
