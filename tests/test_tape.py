@@ -153,3 +153,18 @@ def test_parallel_batches_work_in_a_forked_child():
             os._exit(2)
     _, status = os.waitpid(pid, 0)
     assert os.waitstatus_to_exitcode(status) == 0
+
+
+@pytest.mark.parametrize("fill", [True, "paper"])
+def test_gap_filling_closes_an_occluded_noisy_slice(fill):
+    shape = ellipse(0.16, 0.11, angle=0.3)
+    xy = shape.sample(1500, noise=0.004, gaps=[(2.0, 3.2)], seed=4)  # a 69-degree sector missing
+    assert not vdt.measure_slice(xy, method="limit").closed
+    m = vdt.measure_slice(xy, method="limit", fill_gaps=fill)
+    assert m.closed
+    assert abs(m.girth_diameter - shape.tape_diameter) < 0.004
+    assert m.area == pytest.approx(shape.area, rel=0.03)
+    assert m.gap_fill.n_synthetic > 0 and m.gap_fill.completeness.grade == "medium"
+    assert np.array_equal(m.points, xy)  # the recorded points are kept as they were
+    with pytest.raises(ValueError, match="fill_gaps"):
+        vdt.measure_slice(xy, fill_gaps="circle")

@@ -14,7 +14,8 @@ True
 """
 
 from ._core import __version__
-from .measurement import NoiseInfo, Region, SliceMeasurement, TapeDiagnostics
+from .amelioration import Completeness, Ellipse, FilledSlice, completeness, fill_gaps, fit_ellipse
+from .measurement import GapFill, NoiseInfo, Region, SliceMeasurement, TapeDiagnostics
 from .pointcloud import PointCloud
 from .reference import CIRCLE_METHODS, CYLINDER_METHODS, CircleFit, CylinderFit, fit_circle, fit_cylinder
 from .tape import default_params, measure_slice, measure_slices
@@ -23,6 +24,10 @@ __all__ = [
     "CIRCLE_METHODS",
     "CYLINDER_METHODS",
     "CircleFit",
+    "Completeness",
+    "Ellipse",
+    "FilledSlice",
+    "GapFill",
     "CylinderFit",
     "NoiseInfo",
     "PointCloud",
@@ -30,7 +35,10 @@ __all__ = [
     "SliceMeasurement",
     "TapeDiagnostics",
     "__version__",
+    "completeness",
     "default_params",
+    "fill_gaps",
+    "fit_ellipse",
     "fit_circle",
     "fit_cylinder",
     "measure_slice",

@@ -59,6 +59,7 @@ __all__ = [
     "MEDIUM_MIN_COVERAGE",
     "COVERAGE_MIN_GAP_DEG",
     "COVERAGE_STEP_FACTOR",
+    "MAX_AXIS_FACTOR",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -88,9 +89,21 @@ MINOR_BAND_FRACTION = 0.05
 #: Step 3's rotation grid: -pi/2 to pi/2 (excluded) in steps of pi/180.
 ROTATION_STEPS = 180
 
+# --- gap filling -----------------------------------------------------------------
+#: :func:`fill_gaps` refuses an ellipse whose major axis is longer than this
+#: many times the recorded points' largest extent (their farthest pair): the
+#: recorded arc is then too short or too noisy to say where the rest of the
+#: outline runs (a 60-degree arc of a circle is at 2), and the synthetic
+#: boundary would be invented, metres long.
+MAX_AXIS_FACTOR = 2.0
+#: Rounds of filling: after each, gaps are judged again with the detector the
+#: tape would derive from the filled slice (only when no detector is given).
+_FILL_ROUNDS = 4
+
 # --- exact distance root finding -----------------------------------------------
-# Safeguarded Newton stops at float64 rounding; the cap only bounds the
-# pathological (bisection carries a root 1e-300 away in about 70 steps).
+# The safeguarded Halley iteration stops at float64 rounding in 3-5 steps for
+# most points and about 40 for the worst (a root decades from the start, near
+# the major axis); the cap is only a bound.
 _MAX_ITER = 200
 
 
@@ -126,12 +139,20 @@ def _foot_local(u: Any, v: Any, a: float, b: float) -> tuple[FloatArray, FloatAr
     unique root, in ``s > -1``, of the Lagrange condition
     ``G(s) = (r0 z0 / (s + r0))² + (z1 / (s + 1))² - 1`` (``z = y / axes``).
     ``G`` is convex and decreasing there and ``[z1 - 1, max(0, |(r0 z0, z1)| - 1)]``
-    brackets the root, so a bracket-safeguarded Newton iteration always
-    converges; ``t = s + 1`` is the variable iterated.
+    brackets the root, so Halley's iteration, falling back to geometric
+    bisection of the bracket whenever a step would leave it, always
+    converges; ``t = s + 1`` is the variable iterated. (The formulation in
+    ``s`` is D. Eberly's, *Distance from a Point to an Ellipse, an Ellipsoid,
+    or a Hyperellipsoid*, Geometric Tools, 2013; the iteration here is our
+    own, vectorised over all points at once.)
     """
     u, v = np.broadcast_arrays(np.asarray(u, dtype=np.float64), np.asarray(v, dtype=np.float64))
     shape = u.shape
     y0, y1 = np.abs(u).ravel(), np.abs(v).ravel()
+    # Offsets below 1e-100 b change no distance a float64 can hold, but their
+    # squares would underflow in the iteration: they are taken as zero.
+    y0 = np.where(y0 < 1e-100 * b, 0.0, y0)
+    y1 = np.where(y1 < 1e-100 * b, 0.0, y1)
     x0, x1 = y0.copy(), y1.copy()
     r0 = (a / b) ** 2
     rm1 = r0 - 1.0
@@ -633,7 +654,11 @@ class Completeness:
         detector_diameter: ``2 (detector_radius + point_radius)`` (m), the
             widest gap the tape's detector cannot pass.
         gap_passable: True if some gap's chord exceeds ``detector_diameter``
-            (the tape would report the slice ``closed=False``).
+            (the tape would report the slice ``closed=False``), and so does
+            its opening: the width ``2 rho sin(angle / 2)`` of the empty wedge
+            at the nearer bounding point's radius ``rho``. The second test
+            keeps points on either side of a flange or a bay, neighbours in
+            angle but not along the outline, from counting as a gap.
         passable_gaps: Every such gap as ``(start, end)`` (radians, as above).
         density: Points per metre of recorded outline,
             ``n_points / (coverage * 2 pi radius)``.
@@ -666,6 +691,7 @@ class _Gaps:
     start: FloatArray  # angle of the point opening each gap, radians in [0, 2 pi)
     width: FloatArray  # angular width, radians
     chord: FloatArray  # m
+    opening: FloatArray  # m, width of the empty wedge at the nearer bounding point's radius
     first: npt.NDArray[np.intp]  # index of the point opening the gap (counter-clockwise)
     second: npt.NDArray[np.intp]  # index of the point closing it
 
@@ -677,7 +703,18 @@ def _angular_gaps(pts: FloatArray, centre: tuple[float, float]) -> _Gaps:
     nxt = np.roll(order, -1)
     width = np.diff(np.r_[sa, sa[0] + 2.0 * np.pi])
     chord = np.hypot(*(pts[nxt] - pts[order]).T)
-    return _Gaps(sa, width, chord, order, nxt)
+    rho = np.hypot(pts[:, 0] - centre[0], pts[:, 1] - centre[1])
+    opening = 2.0 * np.minimum(rho[order], rho[nxt]) * np.sin(0.5 * np.minimum(width, np.pi))
+    return _Gaps(sa, width, chord, opening, order, nxt)
+
+
+def _passable(gaps: _Gaps, diameter: float) -> npt.NDArray[np.bool_]:
+    # Neighbours in angle need not be neighbours along the outline: on either
+    # side of a buttress flange or a deep bay they sit at nearly the same
+    # angle with a long chord between them, and no empty wedge the detector
+    # could enter. A gap is passable only if the empty wedge itself, measured
+    # at the nearer point's radius, is wider than the detector.
+    return (gaps.chord > diameter) & (gaps.opening > diameter)
 
 
 def _detector(pts: FloatArray, detector_radius: float | None, point_radius: float) -> dict[str, float]:
@@ -689,7 +726,7 @@ def _detector(pts: FloatArray, detector_radius: float | None, point_radius: floa
 def _grade(pts: FloatArray, centre: tuple[float, float], radius: float, params: dict[str, float]) -> tuple[Completeness, _Gaps]:
     gaps = _angular_gaps(pts, centre)
     diameter = 2.0 * (params["detector_radius"] + params["point_radius"])
-    passable = gaps.chord > diameter
+    passable = _passable(gaps, diameter)
     threshold = max(math.radians(COVERAGE_MIN_GAP_DEG), COVERAGE_STEP_FACTOR * float(np.median(gaps.width)))
     uncovered = passable | (gaps.width > threshold)
     coverage = float(np.clip(1.0 - gaps.width[uncovered].sum() / (2.0 * np.pi), 0.0, 1.0))
@@ -702,7 +739,10 @@ def _grade(pts: FloatArray, centre: tuple[float, float], radius: float, params: 
     else:
         grade = "low"
     outline = coverage * 2.0 * np.pi * radius
-    interval = lambda i: (float(gaps.start[i]), float(gaps.start[i] + gaps.width[i]))  # noqa: E731
+
+    def interval(i: int) -> tuple[float, float]:
+        return float(gaps.start[i]), float(gaps.start[i] + gaps.width[i])
+
     comp = Completeness(
         centre=(float(centre[0]), float(centre[1])),
         radius=float(radius),
@@ -772,7 +812,7 @@ def completeness(
 # ----------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class FilledSlice:
     """A slice with its passable gaps closed by synthetic boundary points.
 
@@ -838,6 +878,43 @@ def _breakpoint(e: Ellipse, p: FloatArray, t_foot: float, direction: float, buff
     return float(t[out[0]]) if len(out) else float(t_foot + direction * limit)
 
 
+def _fill_round(pts: FloatArray, gaps: _Gaps, todo: npt.NDArray[np.intp], e: Ellipse, spacing: float,
+                buffer: float) -> list[FloatArray]:
+    """Synthetic points closing the gaps ``todo`` of ``pts``."""
+    two_pi = 2.0 * np.pi
+    ends = np.unique(np.r_[gaps.first[todo], gaps.second[todo]])
+    t_end = dict(zip(ends.tolist(), e.parameter_of(pts[ends]).tolist()))
+
+    # Parameter of a polar angle around the centre (for the check on the
+    # feet's order): the point at polar angle phi has tan t = (a/b) tan phi'.
+    def t_of_polar(phi: float) -> float:
+        ph = phi - e.angle
+        return math.atan2(e.a * math.sin(ph), e.b * math.cos(ph))
+
+    pieces: list[FloatArray] = []
+    for g in todo:
+        i, j = int(gaps.first[g]), int(gaps.second[g])
+        p, q = pts[i], pts[j]
+        tp = t_end[i]
+        tq = tp + float(np.mod(t_end[j] - tp, two_pi))
+        expected = float(np.mod(t_of_polar(gaps.start[g] + gaps.width[g]) - t_of_polar(gaps.start[g]), two_pi))
+        if tq - tp - expected > np.pi:
+            # The feet swapped order (a bounding point far off a poor fit):
+            # the counter-clockwise arc would run round the whole ellipse.
+            tq -= two_pi
+        if tq > tp:
+            half = 0.5 * (tq - tp)
+            bp = _breakpoint(e, p, tp, +1.0, buffer, half)
+            bq = _breakpoint(e, q, tq, -1.0, buffer, half)
+            if bq < bp:  # the buffers overlap across a short arc: fill foot to foot
+                bp, bq = tp, tq
+            arc = _arc(e, bp, bq, spacing)
+            pieces += [_link(p, arc[0], spacing), arc, _link(arc[-1], q, spacing)]
+        else:
+            pieces.append(_link(p, q, spacing))
+    return pieces
+
+
 def fill_gaps(
     xy: npt.ArrayLike,
     *,
@@ -853,10 +930,11 @@ def fill_gaps(
 
     1. An ellipse is fitted (:func:`fit_ellipse` with ``method``).
     2. Points are sorted by angle around its centre; a gap between angular
-       neighbours whose chord exceeds the detector's diameter
-       ``2 (detector_radius + point_radius)`` is filled. If there is none
-       (every ideal slice, and any slice the tape closes as it is) the slice
-       is returned unchanged.
+       neighbours the detector could pass (chord and empty wedge both wider
+       than its diameter ``2 (detector_radius + point_radius)``, see
+       :class:`Completeness`) is filled. If there is none (every ideal slice,
+       and any slice the tape closes as it is) the slice is returned
+       unchanged.
     3. Breakpoints (Figure 3e): from the foot point on the ellipse of the
        last recorded point on each side of the gap, the ellipse is followed
        into the gap until it leaves a buffer of radius ``buffer`` around that
@@ -865,7 +943,12 @@ def fill_gaps(
        recorded point to its breakpoint (Figure 3f) and along the ellipse
        between the two breakpoints (Figure 3g), at most ``spacing`` apart.
 
-    Recorded points are never moved, dropped or reordered.
+    When no ``detector_radius`` is given, the gaps are judged again (up to
+    ``_FILL_ROUNDS`` times) with the detector the tape would derive from the
+    filled slice, which the synthetic points' finer spacing can make smaller
+    on a sparse slice. Recorded points are never moved, dropped or reordered.
+    A fit whose major axis exceeds ``MAX_AXIS_FACTOR`` times the points'
+    extent is refused rather than used to invent metres of boundary.
 
     Args:
         xy: Points ``(n, 2)`` in metres, ``n >= 5``.
@@ -887,8 +970,9 @@ def fill_gaps(
 
     Raises:
         ValueError: fewer than 5 points, NaN or inf, collinear points, an
-            unknown method, a non-positive radius, spacing or buffer, or a
-            spacing the detector could pass.
+            unknown method, a non-positive radius, spacing or buffer, a
+            spacing the detector could pass, or an ellipse longer than
+            ``MAX_AXIS_FACTOR`` times the points' extent.
     """
     if method not in ("paper", "geometric"):
         raise ValueError(f'method must be "paper" or "geometric", got {method!r}')
@@ -909,41 +993,40 @@ def fill_gaps(
     e = fit_ellipse(pts, method, loss=loss)
     radius = float(np.median(np.hypot(pts[:, 0] - e.centre[0], pts[:, 1] - e.centre[1])))
     comp, gaps = _grade(pts, e.centre, radius, params)
-    todo = np.flatnonzero(gaps.chord > diameter)
+    todo = np.flatnonzero(_passable(gaps, diameter))
     if len(todo) == 0:
         return FilledSlice(pts, np.zeros(len(pts), dtype=bool), e, comp, (), float(spacing), False)
-
-    two_pi = 2.0 * np.pi
-    t_all = e.parameter_of(pts)
-    # Parameter of a polar angle around the centre (for sanity checks on the
-    # feet's order): the point at polar angle phi has tan t = (a/b) tan phi'.
-    def t_of_polar(phi: float) -> float:
-        ph = phi - e.angle
-        return math.atan2(e.a * math.sin(ph), e.b * math.cos(ph))
+    p0, p1 = _farthest_pair(pts - pts.mean(axis=0))
+    extent = float(np.hypot(*(p1 - p0)))
+    if 2.0 * e.a > MAX_AXIS_FACTOR * extent:
+        raise ValueError(
+            f"fill_gaps: the {method} ellipse (major axis {2 * e.a:.3g} m) is more than {MAX_AXIS_FACTOR:g} times "
+            f"the recorded points' extent ({extent:.3g} m); {comp.coverage:.0%} of the outline is recorded "
+            f"(grade {comp.grade!r}), too little to close its gaps reliably"
+            + ("; try method='paper'" if method == "geometric" else "")
+        )
 
     pieces: list[FloatArray] = []
     filled: list[tuple[float, float]] = []
-    for g in todo:
-        i, j = int(gaps.first[g]), int(gaps.second[g])
-        p, q = pts[i], pts[j]
-        tp = float(t_all[i])
-        tq = tp + float(np.mod(t_all[j] - tp, two_pi))
-        expected = float(np.mod(t_of_polar(gaps.start[g] + gaps.width[g]) - t_of_polar(gaps.start[g]), two_pi))
-        if tq - tp - expected > np.pi:
-            # The feet swapped order (a bounding point far off a poor fit):
-            # the counter-clockwise arc would run round the whole ellipse.
-            tq -= two_pi
-        if tq > tp:
-            half = 0.5 * (tq - tp)
-            bp = _breakpoint(e, p, tp, +1.0, buffer, half)
-            bq = _breakpoint(e, q, tq, -1.0, buffer, half)
-            if bq < bp:  # the buffers overlap across a short arc: fill foot to foot
-                bp, bq = tp, tq
-            arc = _arc(e, bp, bq, spacing)
-            pieces += [_link(p, arc[0], spacing), arc, _link(arc[-1], q, spacing)]
-        else:
-            pieces.append(_link(p, q, spacing))
-        filled.append((float(gaps.start[g]), float(gaps.start[g] + gaps.width[g])))
+    current = pts
+    for _round in range(_FILL_ROUNDS):
+        pieces_round = _fill_round(current, gaps, todo, e, spacing, buffer)
+        filled += [(float(gaps.start[g]), float(gaps.start[g] + gaps.width[g])) for g in todo]
+        pieces += pieces_round
+        if detector_radius is not None:
+            break
+        # The tape re-derives its detector from the filled slice, and the
+        # synthetic points' finer spacing can make it smaller than the one
+        # the gaps were judged with (on sparse slices, where the spacing sets
+        # it): gaps it could now pass are filled too.
+        current = np.concatenate([pts, *pieces])
+        params = default_params(current, point_radius=point_radius)
+        diameter = 2.0 * (params["detector_radius"] + params["point_radius"])
+        spacing = min(spacing, 0.5 * params["detector_radius"])
+        gaps = _angular_gaps(current, e.centre)
+        todo = np.flatnonzero(_passable(gaps, diameter))
+        if len(todo) == 0:
+            break
 
     synth = np.concatenate(pieces) if pieces else np.empty((0, 2))
     out = np.concatenate([pts, synth])

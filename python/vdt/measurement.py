@@ -15,7 +15,7 @@ import numpy.typing as npt
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
 
-__all__ = ["NoiseInfo", "Region", "SliceMeasurement", "TapeDiagnostics"]
+__all__ = ["GapFill", "NoiseInfo", "Region", "SliceMeasurement", "TapeDiagnostics"]
 
 _NAN = float("nan")
 
@@ -115,6 +115,30 @@ class NoiseInfo:
 
 
 @dataclass(frozen=True)
+class GapFill:
+    """The gap filling (amelioration) done before measuring a slice.
+
+    Attributes:
+        method: The ellipse fit used (``"geometric"`` or ``"paper"``).
+        synthetic: The synthetic points added, ``(m, 2)`` (m).
+        n_synthetic: How many.
+        completeness: The slice's completeness before filling (coverage,
+            largest gap, class ``"ideal"`` / ``"medium"`` / ``"low"``), or
+            ``None`` if the fill failed.
+        ellipse: The fitted ellipse, or ``None``.
+        error: Why the slice could not be filled, if it could not (then it
+            was measured as it was).
+    """
+
+    method: str
+    synthetic: npt.NDArray[np.float64]
+    n_synthetic: int
+    completeness: Any
+    ellipse: Any
+    error: str | None = None
+
+
+@dataclass(frozen=True)
 class SliceMeasurement:
     """The virtual diameter tape's measurement of one slice.
 
@@ -145,6 +169,7 @@ class SliceMeasurement:
             are those of the denoised points; with ``"compensate"`` the main
             region's area, perimeter and hull perimeter include the
             correction.
+        gap_fill: The gap filling, when asked for (``fill_gaps``).
     """
 
     closed: bool
@@ -158,6 +183,7 @@ class SliceMeasurement:
     cell: float | None = None
     error: str | None = None
     noise_info: NoiseInfo | None = None
+    gap_fill: GapFill | None = None
     _main: Region | None = field(default=None, repr=False)
 
     # -- the main region -------------------------------------------------
@@ -223,7 +249,7 @@ class SliceMeasurement:
     # -- construction ------------------------------------------------------
     @classmethod
     def _from_raw(cls, raw: dict[str, Any], points: npt.NDArray[np.float64],
-                  noise: NoiseInfo | None = None) -> SliceMeasurement:
+                  noise: NoiseInfo | None = None, gap_fill: GapFill | None = None) -> SliceMeasurement:
         regions = [Region._from_raw(r) for r in raw["regions"]]
         if noise is not None and noise.correction is not None and raw["closed"] and regions:
             c = noise.correction
@@ -243,6 +269,7 @@ class SliceMeasurement:
             origin=raw.get("origin"),
             cell=raw.get("cell"),
             noise_info=noise,
+            gap_fill=gap_fill,
             _main=regions[0] if raw["closed"] and regions else None,
         )
 
@@ -278,6 +305,9 @@ class SliceMeasurement:
             "converged": d.converged,
             "detector_radius": self.params.get("detector_radius", _NAN),
             "noise_sigma": self.noise_info.sigma if self.noise_info else _NAN,
+            "completeness": (self.gap_fill.completeness.grade
+                             if self.gap_fill is not None and self.gap_fill.completeness is not None else None),
+            "n_synthetic": self.gap_fill.n_synthetic if self.gap_fill is not None else 0,
             "cell": self.params.get("cell", _NAN),
             "error": self.error,
         }
@@ -304,6 +334,9 @@ class SliceMeasurement:
                 vmax=1,
             )
         ax.plot(self.points[:, 0], self.points[:, 1], ".", color="black", ms=1.5, label="points")
+        if self.gap_fill is not None and self.gap_fill.n_synthetic:
+            g = self.gap_fill.synthetic
+            ax.plot(g[:, 0], g[:, 1], ".", color="purple", ms=1.5, label="gap filling")
         for k, r in enumerate(self.regions):
             c = np.vstack([r.contour, r.contour[:1]])
             main = k == 0 and self.closed

@@ -20,13 +20,25 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _core
-from .measurement import NoiseInfo, SliceMeasurement
+from . import amelioration
+from .measurement import GapFill, NoiseInfo, SliceMeasurement
 from .noise import SurfaceFit, fit_surface, renoise
 
 __all__ = ["measure_slice", "measure_slices", "default_params"]
 
 Method = Literal["walk", "limit"]
 Noise = Literal["compensate", "denoise", "off"]
+FillMethod = Literal["geometric", "paper"]
+
+
+def _fill_method(fill_gaps: Any) -> str | None:
+    if fill_gaps is False or fill_gaps is None:
+        return None
+    if fill_gaps is True:
+        return "geometric"
+    if fill_gaps in ("geometric", "paper"):
+        return str(fill_gaps)
+    raise ValueError(f'fill_gaps must be False, True, "geometric" or "paper", got {fill_gaps!r}')
 
 
 def _as_points(xy: Any, what: str = "xy") -> npt.NDArray[np.float64]:
@@ -83,30 +95,60 @@ def _shared_settings(point_sets: list[npt.NDArray[np.float64]], opts: dict[str, 
     return {k: np.array(v, dtype=np.float64) for k, v in arrays.items()}
 
 
-def _measure_chunk(good: list[npt.NDArray[np.float64]], *, noise: str, threads: int, opts: dict[str, Any]) -> list[Any]:
-    """Measures slices with the chosen noise handling; returns, per slice, a
-    :class:`SliceMeasurement` or the exception it raised."""
-    if noise == "off":
+def _fill(points: npt.NDArray[np.float64], method: str | None, detector_radius: float) -> GapFill | None:
+    """Fills the slice's passable gaps, or says why it could not."""
+    if method is None:
+        return None
+    try:
+        f = amelioration.fill_gaps(points, method=method,
+                                   detector_radius=None if np.isnan(detector_radius) else float(detector_radius))
+    except (ValueError, RuntimeError, np.linalg.LinAlgError) as e:
+        return GapFill(method=method, synthetic=np.zeros(0), n_synthetic=0, completeness=None, ellipse=None,
+                       error=str(e))
+    extra = f.points[f.synthetic]
+    return GapFill(method=method, synthetic=extra, n_synthetic=len(extra), completeness=f.completeness,
+                   ellipse=f.ellipse)
+
+
+def _with(points: npt.NDArray[np.float64], fill: GapFill | None) -> npt.NDArray[np.float64]:
+    return points if fill is None or fill.n_synthetic == 0 else np.vstack([points, fill.synthetic])
+
+
+def _measure_chunk(good: list[npt.NDArray[np.float64]], *, noise: str, fill_method: str | None, threads: int,
+                   opts: dict[str, Any]) -> list[Any]:
+    """Measures slices with the chosen noise handling and gap filling;
+    returns, per slice, a :class:`SliceMeasurement` or the exception it raised."""
+    if noise == "off" and fill_method is None:
         raw = _run_core(good, threads, **opts)
         return [r if isinstance(r, BaseException) else SliceMeasurement._from_raw(r, p) for r, p in zip(raw, good)]
     # Slices the core will reject (NaN, too few points) go to it untouched, for its message.
-    fits = [fit_surface(p) if len(p) >= 3 and np.isfinite(p).all() else SurfaceFit.unchanged(p) for p in good]
+    usable = [len(p) >= 3 and np.isfinite(p).all() for p in good]
+    if noise == "off":
+        fits = [SurfaceFit.unchanged(p) for p in good]
+    else:
+        fits = [fit_surface(p) if ok else SurfaceFit.unchanged(p) for p, ok in zip(good, usable)]
     shared = _shared_settings(good, opts)
     main_opts = {**opts, **shared}
-    measured = _run_core([f.points for f in fits], threads, **main_opts)
-    if noise == "denoise":
-        return [r if isinstance(r, BaseException) else SliceMeasurement._from_raw(r, p, noise=_noise_info(f, "denoise"))
-                for r, p, f in zip(measured, good, fits)]
+    # Gaps are found and bridged on the denoised points, where the ellipse fit is not thrown by noise.
+    fills = [_fill(f.points, fill_method, r) if ok else None
+             for f, r, ok in zip(fits, shared["detector_radius"], usable)]
+    measured = _run_core([_with(f.points, g) for f, g in zip(fits, fills)], threads, **main_opts)
+    if noise != "compensate":
+        info = (lambda f: None) if noise == "off" else (lambda f: _noise_info(f, "denoise"))
+        return [r if isinstance(r, BaseException) else SliceMeasurement._from_raw(r, p, noise=info(f), gap_fill=g)
+                for r, p, f, g in zip(measured, good, fits, fills)]
     # The correction's two runs use the exact limit: quick, and free of walk scatter.
     ref_opts = {**opts, **{k: np.r_[v, v] for k, v in shared.items()}, "method": "limit", "keep_footprint": False}
-    refs = _run_core(good + [renoise(f, opts["seed"]) for f in fits], threads, **ref_opts)
+    refs = _run_core([_with(p, g) for p, g in zip(good, fills)]
+                     + [_with(renoise(f, opts["seed"]), g) for f, g in zip(fits, fills)], threads, **ref_opts)
     n = len(good)
     out: list[Any] = []
-    for k, (r, p, f) in enumerate(zip(measured, good, fits)):
+    for k, (r, p, f, g) in enumerate(zip(measured, good, fits, fills)):
         if isinstance(r, BaseException):
             out.append(r)
             continue
-        out.append(SliceMeasurement._from_raw(r, p, noise=_noise_info(f, "compensate", refs[k], refs[n + k])))
+        out.append(SliceMeasurement._from_raw(r, p, noise=_noise_info(f, "compensate", refs[k], refs[n + k]),
+                                              gap_fill=g))
     return out
 
 
@@ -151,6 +193,7 @@ def measure_slice(
     closed_min_fraction: float = 0.5,
     keep_footprint: bool = True,
     noise: Noise = "compensate",
+    fill_gaps: bool | FillMethod = False,
 ) -> SliceMeasurement:
     """Measures one slice with the virtual diameter tape.
 
@@ -186,6 +229,13 @@ def measure_slice(
             first step. ``"off"``: the raw points, as in the paper (reads
             about three noise sigmas too large in diameter). The estimated
             noise is in ``noise_info``.
+        fill_gaps: Close the gaps the detector could slip through with
+            synthetic points on a fitted ellipse before measuring (the
+            paper's amelioration, :func:`vdt.fill_gaps`): ``True`` or
+            ``"geometric"`` (a geometric least-squares ellipse, the more
+            accurate), ``"paper"`` (the paper's three-step fit), ``False``
+            (default). Gaps are found on the denoised points; what was done
+            is in ``gap_fill`` (with the slice's completeness class).
 
     Returns:
         The measurement; ``girth_diameter`` is the DBH a tape would read.
@@ -218,6 +268,7 @@ def measure_slice(
         closed_min_fraction=closed_min_fraction,
         keep_footprint=keep_footprint,
         noise=noise,
+        fill_gaps=fill_gaps,
         threads=1,
         on_error="raise",
         progress=False,
@@ -244,6 +295,7 @@ def measure_slices(
     max_cells: int = 64 * 1024 * 1024,
     closed_min_fraction: float = 0.5,
     noise: Noise = "compensate",
+    fill_gaps: bool | FillMethod = False,
 ) -> list[SliceMeasurement]:
     """Measures many slices in parallel; the results come back in input order.
 
@@ -276,6 +328,7 @@ def measure_slices(
         closed_min_fraction=closed_min_fraction,
         keep_footprint=keep_footprint,
     )
+    fill_method = _fill_method(fill_gaps)
     if noise not in ("compensate", "denoise", "off"):
         raise ValueError(f'noise must be "compensate", "denoise" or "off", got {noise!r}')
     if on_error not in ("raise", "record"):
@@ -314,7 +367,8 @@ def measure_slices(
         for start in range(0, n, chunk):
             part = pts[start : start + chunk]
             good = [p for p in part if p is not None]
-            results = iter(_measure_chunk(good, noise=noise, threads=int(threads), opts=opts) if good else [])
+            results = iter(_measure_chunk(good, noise=noise, fill_method=fill_method, threads=int(threads),
+                                          opts=opts) if good else [])
             for k, p in enumerate(part, start=start):
                 if p is None:
                     out.append(SliceMeasurement._failed(bad[k], np.empty((0, 2)), method))
