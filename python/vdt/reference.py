@@ -208,15 +208,7 @@ def _slice_points(xy: Any) -> tuple[FloatArray, FloatArray]:
 
 
 def _section_points(xyz: Any) -> tuple[FloatArray, FloatArray]:
-    arr = np.asarray(xyz)
-    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
-        raise TypeError(
-            f"xyz must hold real numbers (x, y, z in metres), got dtype {arr.dtype}; "
-            f"pass a float array of shape (n, 3)"
-        )
-    if arr.ndim != 2 or arr.shape[1] != 3:
-        raise ValueError(f"xyz must have shape (n, 3) with x, y, z in metres, got shape {arr.shape}")
-    p = np.ascontiguousarray(arr, dtype=np.float64)
+    p = _as_points(xyz, "xyz", dims=3)
     if len(p) < MIN_CYLINDER_POINTS:
         raise ValueError(
             f"the section has {len(p)} point(s); a cylinder fit needs at least {MIN_CYLINDER_POINTS} points "

@@ -41,20 +41,21 @@ def _fill_method(fill_gaps: Any) -> str | None:
     raise ValueError(f'fill_gaps must be False, True, "geometric" or "paper", got {fill_gaps!r}')
 
 
-def _as_points(xy: Any, what: str = "xy") -> npt.NDArray[np.float64]:
-    """Float64, C-contiguous ``(n, 2)`` points, or a clear error."""
+def _as_points(xy: Any, what: str = "xy", dims: int = 2) -> npt.NDArray[np.float64]:
+    """Float64, C-contiguous ``(n, dims)`` points, or a clear error. For
+    ``dims=2`` a third column (z) is accepted and dropped."""
     arr = np.asarray(xy)
+    names = "x, y" if dims == 2 else "x, y, z"
     if arr.dtype == object or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
         raise TypeError(
-            f"{what} must hold real numbers (x, y in metres), got dtype {arr.dtype}; "
-            f"pass a float array of shape (n, 2)"
+            f"{what} must hold real numbers ({names} in metres), got dtype {arr.dtype}; "
+            f"pass a float array of shape (n, {dims})"
         )
-    if arr.ndim != 2 or arr.shape[1] not in (2, 3):
-        raise ValueError(
-            f"{what} must have shape (n, 2) with x, y in metres (a third column, z, is ignored), "
-            f"got shape {arr.shape}"
-        )
-    return np.ascontiguousarray(arr[:, :2], dtype=np.float64)
+    allowed = (2, 3) if dims == 2 else (dims,)
+    if arr.ndim != 2 or arr.shape[1] not in allowed:
+        extra = " (a third column, z, is ignored)" if dims == 2 else ""
+        raise ValueError(f"{what} must have shape (n, {dims}) with {names} in metres{extra}, got shape {arr.shape}")
+    return np.ascontiguousarray(arr[:, :dims], dtype=np.float64)
 
 
 def _options(**kw: Any) -> dict[str, Any]:
