@@ -12,6 +12,11 @@ use crate::error::{Result, VdtError};
 /// Width, in cells, of the band outside the footprint where the distance is exact.
 pub const BAND_CELLS: f64 = 2.0;
 
+/// Depth, in cells, inside a stamped capsule beyond which the field is not
+/// exact (see [`Raster::stamp`]). Over one cell, so that a cell next to an
+/// untouched one is never that deep, with half a cell to spare for rounding.
+const DEEP_CELLS: f64 = 1.5;
+
 /// A square-celled raster over the virtual space, in the slice's centred
 /// coordinates (metres). Cell `(i, j)` covers
 /// `[x0 + i c, x0 + (i + 1) c] x [y0 + j c, y0 + (j + 1) c]` and is stored at
@@ -39,19 +44,12 @@ impl Raster {
         let ny = (h / cell).ceil().max(1.0);
         let cells = nx * ny;
         if cells > max_cells as f64 {
-            return Err(VdtError::RasterTooLarge {
-                cells: cells as u64,
-                cap: max_cells,
-                cell,
-                extent: (w, h),
-            });
+            return Err(VdtError::RasterTooLarge { cells: cells as u64, cap: max_cells, cell, extent: (w, h) });
         }
         let (nx, ny) = (nx as usize, ny as usize);
         // Centre the grid on the bounding box so the rounding up is shared by both sides.
-        let origin = [
-            (bbox[0] + bbox[2]) * 0.5 - nx as f64 * cell * 0.5,
-            (bbox[1] + bbox[3]) * 0.5 - ny as f64 * cell * 0.5,
-        ];
+        let origin =
+            [(bbox[0] + bbox[2]) * 0.5 - nx as f64 * cell * 0.5, (bbox[1] + bbox[3]) * 0.5 - ny as f64 * cell * 0.5];
         Ok(Raster { nx, ny, origin, cell, field: vec![f32::INFINITY; nx * ny] })
     }
 
@@ -68,10 +66,7 @@ impl Raster {
     /// Centre of cell `(i, j)`.
     #[inline]
     pub fn centre(&self, i: usize, j: usize) -> [f64; 2] {
-        [
-            self.origin[0] + (i as f64 + 0.5) * self.cell,
-            self.origin[1] + (j as f64 + 0.5) * self.cell,
-        ]
+        [self.origin[0] + (i as f64 + 0.5) * self.cell, self.origin[1] + (j as f64 + 0.5) * self.cell]
     }
 
     /// The cell containing `p`, if it lies on the raster.
@@ -91,6 +86,8 @@ impl Raster {
     pub fn stamp(&mut self, a: [f64; 2], b: [f64; 2], radius: f64, mut on_touch: impl FnMut(usize)) {
         let c = self.cell;
         let outer = radius + BAND_CELLS * c;
+        let inner = radius - DEEP_CELLS * c;
+        let deep_value = -(DEEP_CELLS * c) as f32;
         let d = [b[0] - a[0], b[1] - a[1]];
         let len2 = d[0] * d[0] + d[1] * d[1];
         let len = len2.sqrt();
@@ -101,41 +98,76 @@ impl Raster {
             return;
         }
         let jhi = (jhi as usize).min(self.ny.saturating_sub(1));
-        for j in jlo..=jhi {
+        let (x0, nx) = (self.origin[0], self.nx);
+        // The cells of row `j`, half-open: exact `ilo..dlo`, deep `dlo..dhi`,
+        // exact `dhi..iend`.
+        let spans = |j: usize| -> [usize; 4] {
             let y = self.origin[1] + (j as f64 + 0.5) * c;
-            let Some((lo, hi)) = capsule_row(a, b, d, len, outer, y) else { continue };
-            let ilo = ceil((lo - self.origin[0]) / c - 0.5).max(0.0) as usize;
-            let ihi = floor((hi - self.origin[0]) / c - 0.5);
+            let Some((lo, hi)) = capsule_row(a, b, d, len, outer, y) else { return [0; 4] };
+            let ilo = ceil((lo - x0) / c - 0.5).max(0.0) as usize;
+            let ihi = floor((hi - x0) / c - 0.5);
             if ihi < 0.0 {
-                continue;
+                return [0; 4];
             }
-            let ihi = (ihi as usize).min(self.nx - 1);
-            let row = j * self.nx;
-            let py = y - a[1];
-            for i in ilo..=ihi {
-                let k = row + i;
-                let old = self.field[k];
-                // The stamp can only lower a cell closer than `old + radius` to
-                // the segment; the others are told apart without a square root.
-                // The relative margin dwarfs the rounding of the squared test,
-                // so the skipped cells are exactly those `v < old` would reject.
-                let reach = old as f64 + radius;
-                if reach <= 0.0 {
-                    continue;
-                }
-                let px = self.origin[0] + (i as f64 + 0.5) * c - a[0];
-                let t = ((px * d[0] + py * d[1]) * inv_len2).clamp(0.0, 1.0);
-                let (qx, qy) = (px - t * d[0], py - t * d[1]);
-                let q2 = qx * qx + qy * qy;
-                if q2 > reach * reach * (1.0 + 1e-9) {
-                    continue;
-                }
-                let v = (q2.sqrt() - radius) as f32;
-                if v < old {
-                    if old > 0.0 && v <= 0.0 {
-                        on_touch(k);
+            let iend = (ihi as usize).min(nx - 1) + 1;
+            // Deep cells: the row's chord of the capsule of radius `inner`.
+            if inner > 0.0 {
+                if let Some((lo, hi)) = capsule_row(a, b, d, len, inner, y) {
+                    let l = (ceil((lo - x0) / c - 0.5).max(0.0) as usize).max(ilo);
+                    let h = ((floor((hi - x0) / c - 0.5) + 1.0).max(0.0) as usize).min(iend);
+                    if l < h {
+                        return [ilo, l, h, iend];
                     }
-                    self.field[k] = v;
+                }
+            }
+            [ilo, iend, iend, iend]
+        };
+        // Rows a block at a time: first their spans, then their cells. The
+        // spans come out of long chains of square roots and divisions, one
+        // chain per row; apart from the cell loops, the chains of a block run
+        // side by side in the pipeline instead of stalling one row each.
+        const BLOCK: usize = 16;
+        let mut block = [[0usize; 4]; BLOCK];
+        for j0 in (jlo..=jhi).step_by(BLOCK) {
+            let rows = j0..(j0 + BLOCK).min(jhi + 1);
+            for (s, j) in block.iter_mut().zip(rows.clone()) {
+                *s = spans(j);
+            }
+            for (&[ilo, dlo, dhi, iend], j) in block.iter().zip(rows) {
+                let py = self.origin[1] + (j as f64 + 0.5) * c - a[1];
+                let row = j * nx;
+                let field = &mut self.field[row..row + nx];
+                // Lowers cell `i` of the row to its exact distance; whether that touched it.
+                let exact = |f: &mut f32, i: usize| -> bool {
+                    let old = *f;
+                    let px = x0 + (i as f64 + 0.5) * c - a[0];
+                    let t = ((px * d[0] + py * d[1]) * inv_len2).clamp(0.0, 1.0);
+                    let (qx, qy) = (px - t * d[0], py - t * d[1]);
+                    let v = ((qx * qx + qy * qy).sqrt() - radius) as f32;
+                    let new = if v < old { v } else { old };
+                    *f = new;
+                    old > 0.0 && new <= 0.0
+                };
+                for i in ilo..dlo {
+                    if exact(&mut field[i], i) {
+                        on_touch(row + i);
+                    }
+                }
+                // Deep cells are never an end of the contour's interpolation
+                // (their 4-neighbours are all touched), so they are only marked
+                // touched, with a value no deeper than their true distance.
+                for (i, f) in (dlo..dhi).zip(&mut field[dlo..dhi]) {
+                    if *f > 0.0 {
+                        on_touch(row + i);
+                    }
+                    if deep_value < *f {
+                        *f = deep_value;
+                    }
+                }
+                for i in dhi..iend {
+                    if exact(&mut field[i], i) {
+                        on_touch(row + i);
+                    }
                 }
             }
         }
@@ -154,7 +186,11 @@ impl Raster {
 pub(crate) fn floor(x: f64) -> f64 {
     if x.abs() < 4.0e15 {
         let t = x as i64 as f64;
-        if t > x { t - 1.0 } else { t }
+        if t > x {
+            t - 1.0
+        } else {
+            t
+        }
     } else {
         x.floor()
     }
@@ -165,7 +201,11 @@ pub(crate) fn floor(x: f64) -> f64 {
 pub(crate) fn ceil(x: f64) -> f64 {
     if x.abs() < 4.0e15 {
         let t = x as i64 as f64;
-        if t < x { t + 1.0 } else { t }
+        if t < x {
+            t + 1.0
+        } else {
+            t
+        }
     } else {
         x.ceil()
     }
@@ -230,8 +270,7 @@ mod tests {
             for i in 0..r.nx {
                 let p = r.centre(i, j);
                 let d = [b[0] - a[0], b[1] - a[1]];
-                let t = (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / (d[0] * d[0] + d[1] * d[1]))
-                    .clamp(0.0, 1.0);
+                let t = (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / (d[0] * d[0] + d[1] * d[1])).clamp(0.0, 1.0);
                 let dist = ((p[0] - a[0] - t * d[0]).powi(2) + (p[1] - a[1] - t * d[1]).powi(2)).sqrt();
                 let v = r.field[j * r.nx + i];
                 if dist <= rad {
@@ -239,7 +278,9 @@ mod tests {
                     assert!(v <= 0.0);
                 }
                 if dist <= rad + BAND_CELLS * r.cell {
-                    assert!((v as f64 - (dist - rad)).abs() < 1e-6, "{v} vs {}", dist - rad);
+                    // Exact, except deep inside, where only the depth is bounded.
+                    let want = (dist - rad).max(-DEEP_CELLS * r.cell);
+                    assert!((v as f64 - want).abs() < 1e-6, "{v} vs {want}");
                 } else {
                     assert!(v.is_infinite());
                 }
