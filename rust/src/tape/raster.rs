@@ -90,8 +90,9 @@ impl Raster {
         let deep_value = -(DEEP_CELLS * c) as f32;
         let d = [b[0] - a[0], b[1] - a[1]];
         let len2 = d[0] * d[0] + d[1] * d[1];
-        let len = len2.sqrt();
         let inv_len2 = if len2 > 0.0 { 1.0 / len2 } else { 0.0 };
+        let segment = Segment::new(a, b);
+        let inv_c = 1.0 / c;
         let jlo = ceil((a[1].min(b[1]) - outer - self.origin[1]) / c - 0.5).max(0.0) as usize;
         let jhi = floor((a[1].max(b[1]) + outer - self.origin[1]) / c - 0.5);
         if jhi < 0.0 {
@@ -103,21 +104,21 @@ impl Raster {
         // exact `dhi..iend`.
         let spans = |j: usize| -> [usize; 4] {
             let y = self.origin[1] + (j as f64 + 0.5) * c;
-            let Some((lo, hi)) = capsule_row(a, b, d, len, outer, y) else { return [0; 4] };
+            let ([lo, hi], deep) = segment.chords(outer, inner.max(0.0), y);
+            if lo > hi {
+                return [0; 4];
+            }
             let ilo = ceil((lo - x0) / c - 0.5).max(0.0) as usize;
             let ihi = floor((hi - x0) / c - 0.5);
             if ihi < 0.0 {
                 return [0; 4];
             }
             let iend = (ihi as usize).min(nx - 1) + 1;
-            // Deep cells: the row's chord of the capsule of radius `inner`.
-            if inner > 0.0 {
-                if let Some((lo, hi)) = capsule_row(a, b, d, len, inner, y) {
-                    let l = (ceil((lo - x0) / c - 0.5).max(0.0) as usize).max(ilo);
-                    let h = ((floor((hi - x0) / c - 0.5) + 1.0).max(0.0) as usize).min(iend);
-                    if l < h {
-                        return [ilo, l, h, iend];
-                    }
+            if inner > 0.0 && deep[0] <= deep[1] {
+                let l = (ceil((deep[0] - x0) * inv_c - 0.5).max(0.0) as usize).max(ilo);
+                let h = ((floor((deep[1] - x0) * inv_c - 0.5) + 1.0).max(0.0) as usize).min(iend);
+                if l < h {
+                    return [ilo, l, h, iend];
                 }
             }
             [ilo, iend, iend, iend]
@@ -211,48 +212,84 @@ pub(crate) fn ceil(x: f64) -> f64 {
     }
 }
 
-/// The x-interval where the horizontal line at `y` meets the capsule of
-/// radius `outer` around segment `a`-`b` (`d = b - a`, `len = |d|`).
-fn capsule_row(a: [f64; 2], b: [f64; 2], d: [f64; 2], len: f64, outer: f64, y: f64) -> Option<(f64, f64)> {
-    let mut lo = f64::INFINITY;
-    let mut hi = f64::NEG_INFINITY;
-    for e in [a, b] {
-        let dy = y - e[1];
-        let s = outer * outer - dy * dy;
-        if s >= 0.0 {
-            let h = s.sqrt();
-            lo = lo.min(e[0] - h);
-            hi = hi.max(e[0] + h);
-        }
+/// A segment `a`-`b` with what its row chords need: `d = b - a`, `len = |d|`,
+/// `u = d / len`.
+struct Segment {
+    a: [f64; 2],
+    b: [f64; 2],
+    len: f64,
+    u: [f64; 2],
+}
+
+impl Segment {
+    fn new(a: [f64; 2], b: [f64; 2]) -> Self {
+        let d = [b[0] - a[0], b[1] - a[1]];
+        let len = (d[0] * d[0] + d[1] * d[1]).sqrt();
+        let u = if len > 0.0 { [d[0] / len, d[1] / len] } else { [0.0, 0.0] };
+        Segment { a, b, len, u }
     }
-    if len > 0.0 {
-        // The band between the end circles: 0 <= t <= len and |n| <= outer, both
-        // linear in x along the row (t along the segment, n across it).
-        let (ux, uy) = (d[0] / len, d[1] / len);
-        let py = y - a[1];
-        let mut blo = f64::NEG_INFINITY;
-        let mut bhi = f64::INFINITY;
-        let mut clip = |slope: f64, offset: f64, min: f64, max: f64| {
-            // min <= slope * px + offset <= max, px = x - a.x
-            if slope.abs() < 1e-300 {
-                if offset < min || offset > max {
-                    blo = f64::INFINITY;
-                    bhi = f64::NEG_INFINITY;
+
+    /// The x-intervals `[lo, hi]` where the horizontal line at `y` meets the
+    /// capsules of radius `outer` and `inner <= outer` around the segment
+    /// (`lo > hi` if it misses). The outer one is exact to rounding; the inner
+    /// one, which only needs to be right to well under a cell, reuses the
+    /// outer one's divisions.
+    fn chords(&self, outer: f64, inner: f64, y: f64) -> ([f64; 2], [f64; 2]) {
+        let (a, b) = (self.a, self.b);
+        let mut o = [f64::INFINITY, f64::NEG_INFINITY];
+        let mut n = [f64::INFINITY, f64::NEG_INFINITY];
+        for e in [a, b] {
+            let dy2 = (y - e[1]) * (y - e[1]);
+            let s = outer * outer - dy2;
+            if s >= 0.0 {
+                let h = s.sqrt();
+                o = [o[0].min(e[0] - h), o[1].max(e[0] + h)];
+                let s = inner * inner - dy2;
+                if s >= 0.0 {
+                    let h = s.sqrt();
+                    n = [n[0].min(e[0] - h), n[1].max(e[0] + h)];
                 }
-            } else {
-                let (p, q) = ((min - offset) / slope, (max - offset) / slope);
-                blo = blo.max(p.min(q));
-                bhi = bhi.min(p.max(q));
             }
-        };
-        clip(ux, py * uy, 0.0, len);
-        clip(-uy, py * ux, -outer, outer);
-        if blo <= bhi {
-            lo = lo.min(blo + a[0]);
-            hi = hi.max(bhi + a[0]);
         }
+        if self.len > 0.0 {
+            // The band between the end circles: 0 <= t <= len and |n| <= outer, both
+            // linear in x along the row (t along the segment, n across it).
+            let [ux, uy] = self.u;
+            let py = y - a[1];
+            // min <= slope * px + offset <= max (px = x - a.x), as an interval of px.
+            let clip = |slope: f64, offset: f64, min: f64, max: f64| {
+                if slope.abs() < 1e-300 {
+                    if offset < min || offset > max {
+                        [f64::INFINITY, f64::NEG_INFINITY]
+                    } else {
+                        [f64::NEG_INFINITY, f64::INFINITY]
+                    }
+                } else {
+                    let (p, q) = ((min - offset) / slope, (max - offset) / slope);
+                    [p.min(q), p.max(q)]
+                }
+            };
+            let along = clip(ux, py * uy, 0.0, self.len);
+            let across = clip(-uy, py * ux, -outer, outer);
+            let (blo, bhi) = (along[0].max(across[0]), along[1].min(across[1]));
+            if blo <= bhi {
+                o = [o[0].min(blo + a[0]), o[1].max(bhi + a[0])];
+            }
+            // The inner band across: the outer one narrowed about its middle
+            // (unless the row runs along the segment and the band is all or nothing).
+            let across = if across[0].is_finite() {
+                let (mid, half) = ((across[0] + across[1]) * 0.5, (across[1] - across[0]) * 0.5 * (inner / outer));
+                [mid - half, mid + half]
+            } else {
+                clip(-uy, py * ux, -inner, inner)
+            };
+            let (blo, bhi) = (along[0].max(across[0]), along[1].min(across[1]));
+            if blo <= bhi {
+                n = [n[0].min(blo + a[0]), n[1].max(bhi + a[0])];
+            }
+        }
+        (o, n)
     }
-    (lo <= hi).then_some((lo, hi))
 }
 
 #[cfg(test)]
@@ -261,8 +298,21 @@ mod tests {
 
     #[test]
     fn stamp_covers_exactly_the_capsule() {
+        // Slanted, along a row, along a column, a disc.
+        let cases = [
+            ([-0.0503, -0.0311], [0.0437, 0.0612]),
+            ([-0.0503, 0.0107], [0.0437, 0.0107]),
+            ([0.0107, -0.0503], [0.0107, 0.0437]),
+            ([0.01213, -0.00771], [0.01213, -0.00771]),
+        ];
+        for (a, b) in cases {
+            stamp_case(a, b);
+        }
+    }
+
+    fn stamp_case(a: [f64; 2], b: [f64; 2]) {
         let mut r = Raster::new([-0.1, -0.1, 0.1, 0.1], 0.02, 0.001, 1 << 20).unwrap();
-        let (a, b, rad) = ([-0.0503, -0.0311], [0.0437, 0.0612], 0.01);
+        let rad = 0.01;
         let mut n = 0;
         r.stamp(a, b, rad, |_| n += 1);
         let mut expected = 0;
@@ -270,7 +320,9 @@ mod tests {
             for i in 0..r.nx {
                 let p = r.centre(i, j);
                 let d = [b[0] - a[0], b[1] - a[1]];
-                let t = (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / (d[0] * d[0] + d[1] * d[1])).clamp(0.0, 1.0);
+                let len2 = d[0] * d[0] + d[1] * d[1];
+                let t = if len2 > 0.0 { ((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / len2 } else { 0.0 };
+                let t = t.clamp(0.0, 1.0);
                 let dist = ((p[0] - a[0] - t * d[0]).powi(2) + (p[1] - a[1] - t * d[1]).powi(2)).sqrt();
                 let v = r.field[j * r.nx + i];
                 if dist <= rad {
@@ -282,7 +334,7 @@ mod tests {
                     let want = (dist - rad).max(-DEEP_CELLS * r.cell);
                     assert!((v as f64 - want).abs() < 1e-6, "{v} vs {want}");
                 } else {
-                    assert!(v.is_infinite());
+                    assert!(v.is_infinite(), "{a:?} {b:?} {i} {j} {dist} {v}");
                 }
             }
         }
