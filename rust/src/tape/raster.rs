@@ -141,7 +141,8 @@ impl Raster {
                 // Lowers cell `i` of the row to its exact distance; whether that touched it.
                 let exact = |f: &mut f32, i: usize| -> bool {
                     let old = *f;
-                    let px = x0 + (i as f64 + 0.5) * c - a[0];
+                    // Through i64: one instruction, where usize -> f64 takes several.
+                    let px = x0 + (i as i64 as f64 + 0.5) * c - a[0];
                     let t = ((px * d[0] + py * d[1]) * inv_len2).clamp(0.0, 1.0);
                     let (qx, qy) = (px - t * d[0], py - t * d[1]);
                     let v = ((qx * qx + qy * qy).sqrt() - radius) as f32;
@@ -149,8 +150,8 @@ impl Raster {
                     *f = new;
                     old > 0.0 && new <= 0.0
                 };
-                for i in ilo..dlo {
-                    if exact(&mut field[i], i) {
+                for (i, f) in (ilo..dlo).zip(&mut field[ilo..dlo]) {
+                    if exact(f, i) {
                         on_touch(row + i);
                     }
                 }
@@ -165,8 +166,8 @@ impl Raster {
                         *f = deep_value;
                     }
                 }
-                for i in dhi..iend {
-                    if exact(&mut field[i], i) {
+                for (i, f) in (dhi..iend).zip(&mut field[dhi..iend]) {
+                    if exact(f, i) {
                         on_touch(row + i);
                     }
                 }
