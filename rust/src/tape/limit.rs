@@ -175,25 +175,38 @@ fn stamp_disc(raster: &mut Raster, xs: &[f64], ys: &[f64], a: [f64; 2], radius: 
         return;
     }
     let jhi = (jhi as usize).min(raster.ny.saturating_sub(1));
-    for j in jlo..=jhi {
-        let py = ys[j] - a[1];
-        let s = outer * outer - py * py;
-        if s < 0.0 {
-            continue;
+    let nx = raster.nx;
+    // Rows a block at a time, their spans first, as in `Raster::stamp`: the
+    // spans' square roots and divisions then overlap instead of stalling each row.
+    const BLOCK: usize = 16;
+    let mut spans = [(0usize, 0usize); BLOCK];
+    for j0 in (jlo..=jhi).step_by(BLOCK) {
+        let rows = j0..(j0 + BLOCK).min(jhi + 1);
+        for (span, j) in spans.iter_mut().zip(rows.clone()) {
+            *span = (0, 0);
+            let py = ys[j] - a[1];
+            let s = outer * outer - py * py;
+            if s < 0.0 {
+                continue;
+            }
+            let h = s.sqrt();
+            let ilo = ceil((a[0] - h - o[0]) / c - 0.5).max(0.0) as usize;
+            let ihi = floor((a[0] + h - o[0]) / c - 0.5);
+            if ihi < 0.0 {
+                continue;
+            }
+            let iend = (ihi as usize).min(nx - 1) + 1;
+            *span = (ilo.min(iend), iend);
         }
-        let h = s.sqrt();
-        let ilo = ceil((a[0] - h - o[0]) / c - 0.5).max(0.0) as usize;
-        let ihi = floor((a[0] + h - o[0]) / c - 0.5);
-        if ihi < 0.0 {
-            continue;
-        }
-        let ihi = (ihi as usize).min(raster.nx - 1);
-        let py2 = py * py;
-        let row = j * raster.nx;
-        for (f, &x) in raster.field[row + ilo..=row + ihi].iter_mut().zip(&xs[ilo..=ihi]) {
-            let px = x - a[0];
-            let v = ((px * px + py2).sqrt() - radius) as f32;
-            *f = if v < *f { v } else { *f };
+        for (&(ilo, iend), j) in spans.iter().zip(rows) {
+            let py = ys[j] - a[1];
+            let py2 = py * py;
+            let row = j * nx;
+            for (f, &x) in raster.field[row + ilo..row + iend].iter_mut().zip(&xs[ilo..iend]) {
+                let px = x - a[0];
+                let v = ((px * px + py2).sqrt() - radius) as f32;
+                *f = if v < *f { v } else { *f };
+            }
         }
     }
 }
