@@ -85,12 +85,14 @@ pub fn run(slice: &Slice, params: &Resolved, raster: &mut Raster) -> Result<Limi
             *f = -(reach as f32);
         }
     }
+    // Columns `left..right` lie within the box's x-range (cell centres increase with i).
+    let left = xs.partition_point(|&x| x < inner[0]);
+    let right = xs.partition_point(|&x| x <= inner[2]).max(left);
     for (j, &y) in ys.iter().enumerate() {
-        let y_inside = y >= inner[1] && y <= inner[3];
-        for (i, &x) in xs.iter().enumerate() {
-            if y_inside && x >= inner[0] && x <= inner[2] {
-                continue;
-            }
+        // A row through the box leaves it only at its two ends.
+        let cols = if y >= inner[1] && y <= inner[3] { (0..left).chain(right..nx) } else { (0..nx).chain(nx..nx) };
+        for i in cols {
+            let x = xs[i];
             // Between the detector's reachable box and a wall: the nearest
             // centre position is the cell's projection onto that box. (Such
             // cells are never reachable: free cells lie strictly inside it.)
@@ -103,9 +105,9 @@ pub fn run(slice: &Slice, params: &Resolved, raster: &mut Raster) -> Result<Limi
         }
     }
     for j in 0..ny {
-        for i in 0..nx {
-            let k = j * nx + i;
-            if !reachable[k] || nearest[k] == u32::MAX {
+        let row = j * nx..(j + 1) * nx;
+        for (i, (&r, &n)) in reachable[row.clone()].iter().zip(&nearest[row]).enumerate() {
+            if !r || n == u32::MAX {
                 continue;
             }
             let borders_blocked = (j.saturating_sub(1)..=(j + 1).min(ny - 1))
@@ -114,7 +116,7 @@ pub fn run(slice: &Slice, params: &Resolved, raster: &mut Raster) -> Result<Limi
                 continue;
             }
             let p = [xs[i], ys[j]];
-            let o = slice.points[nearest[k] as usize];
+            let o = slice.points[n as usize];
             let d = (o[0] - p[0]).hypot(o[1] - p[1]);
             let wall_clearance = (p[0] - inner[0]).min(inner[2] - p[0]).min(p[1] - inner[1]).min(inner[3] - p[1]);
             let t = (d - reach).min(wall_clearance).max(0.0);
