@@ -2,7 +2,9 @@
 //!
 //! Each cell stores the signed distance from its centre to the edge of the
 //! footprint (negative inside, positive outside, `+inf` far away), exact within
-//! a band of [`BAND_CELLS`] cells around the edge. A plain touched/untouched
+//! a band of [`BAND_CELLS`] cells outside the edge and over a cell inside it;
+//! deeper inside, the walk's stamps only keep it negative (see
+//! [`Raster::stamp`]), as the contour never reads it there. A plain touched/untouched
 //! bitmap would only give the outline to a cell; with the distance the
 //! contour of the untouched region is found to a small fraction of a cell by
 //! interpolating where the field crosses zero.
@@ -83,6 +85,11 @@ impl Raster {
     /// Marks the capsule swept by a disc of radius `radius` moving from `a` to
     /// `b` (a disc when `a == b`). `on_touch(k)` is called for every cell `k`
     /// that this stamp turns from untouched to touched.
+    ///
+    /// Cells more than 1.5 cells inside the capsule get no exact distance,
+    /// only a value no lower than that distance and still below `-cell`: the
+    /// contour interpolates between a touched cell and an untouched
+    /// 4-neighbour, and a cell that deep has none.
     pub fn stamp(&mut self, a: [f64; 2], b: [f64; 2], radius: f64, mut on_touch: impl FnMut(usize)) {
         let c = self.cell;
         let outer = radius + BAND_CELLS * c;
