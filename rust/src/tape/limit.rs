@@ -85,12 +85,14 @@ pub fn run(slice: &Slice, params: &Resolved, raster: &mut Raster) -> Result<Limi
             *f = -(reach as f32);
         }
     }
+    // Columns `left..right` lie within the box's x-range (cell centres increase with i).
+    let left = xs.partition_point(|&x| x < inner[0]);
+    let right = xs.partition_point(|&x| x <= inner[2]).max(left);
     for (j, &y) in ys.iter().enumerate() {
-        let y_inside = y >= inner[1] && y <= inner[3];
-        for (i, &x) in xs.iter().enumerate() {
-            if y_inside && x >= inner[0] && x <= inner[2] {
-                continue;
-            }
+        // A row through the box leaves it only at its two ends.
+        let cols = if y >= inner[1] && y <= inner[3] { (0..left).chain(right..nx) } else { (0..nx).chain(nx..nx) };
+        for i in cols {
+            let x = xs[i];
             // Between the detector's reachable box and a wall: the nearest
             // centre position is the cell's projection onto that box. (Such
             // cells are never reachable: free cells lie strictly inside it.)
@@ -103,9 +105,9 @@ pub fn run(slice: &Slice, params: &Resolved, raster: &mut Raster) -> Result<Limi
         }
     }
     for j in 0..ny {
-        for i in 0..nx {
-            let k = j * nx + i;
-            if !reachable[k] || nearest[k] == u32::MAX {
+        let row = j * nx..(j + 1) * nx;
+        for (i, (&r, &n)) in reachable[row.clone()].iter().zip(&nearest[row]).enumerate() {
+            if !r || n == u32::MAX {
                 continue;
             }
             let borders_blocked = (j.saturating_sub(1)..=(j + 1).min(ny - 1))
@@ -114,7 +116,7 @@ pub fn run(slice: &Slice, params: &Resolved, raster: &mut Raster) -> Result<Limi
                 continue;
             }
             let p = [xs[i], ys[j]];
-            let o = slice.points[nearest[k] as usize];
+            let o = slice.points[n as usize];
             let d = (o[0] - p[0]).hypot(o[1] - p[1]);
             let wall_clearance = (p[0] - inner[0]).min(inner[2] - p[0]).min(p[1] - inner[1]).min(inner[3] - p[1]);
             let t = (d - reach).min(wall_clearance).max(0.0);
@@ -175,25 +177,38 @@ fn stamp_disc(raster: &mut Raster, xs: &[f64], ys: &[f64], a: [f64; 2], radius: 
         return;
     }
     let jhi = (jhi as usize).min(raster.ny.saturating_sub(1));
-    for j in jlo..=jhi {
-        let py = ys[j] - a[1];
-        let s = outer * outer - py * py;
-        if s < 0.0 {
-            continue;
+    let nx = raster.nx;
+    // Rows a block at a time, their spans first, as in `Raster::stamp`: the
+    // spans' square roots and divisions then overlap instead of stalling each row.
+    const BLOCK: usize = 16;
+    let mut spans = [(0usize, 0usize); BLOCK];
+    for j0 in (jlo..=jhi).step_by(BLOCK) {
+        let rows = j0..(j0 + BLOCK).min(jhi + 1);
+        for (span, j) in spans.iter_mut().zip(rows.clone()) {
+            *span = (0, 0);
+            let py = ys[j] - a[1];
+            let s = outer * outer - py * py;
+            if s < 0.0 {
+                continue;
+            }
+            let h = s.sqrt();
+            let ilo = ceil((a[0] - h - o[0]) / c - 0.5).max(0.0) as usize;
+            let ihi = floor((a[0] + h - o[0]) / c - 0.5);
+            if ihi < 0.0 {
+                continue;
+            }
+            let iend = (ihi as usize).min(nx - 1) + 1;
+            *span = (ilo.min(iend), iend);
         }
-        let h = s.sqrt();
-        let ilo = ceil((a[0] - h - o[0]) / c - 0.5).max(0.0) as usize;
-        let ihi = floor((a[0] + h - o[0]) / c - 0.5);
-        if ihi < 0.0 {
-            continue;
-        }
-        let ihi = (ihi as usize).min(raster.nx - 1);
-        let py2 = py * py;
-        let row = j * raster.nx;
-        for (f, &x) in raster.field[row + ilo..=row + ihi].iter_mut().zip(&xs[ilo..=ihi]) {
-            let px = x - a[0];
-            let v = ((px * px + py2).sqrt() - radius) as f32;
-            *f = if v < *f { v } else { *f };
+        for (&(ilo, iend), j) in spans.iter().zip(rows) {
+            let py = ys[j] - a[1];
+            let py2 = py * py;
+            let row = j * nx;
+            for (f, &x) in raster.field[row + ilo..row + iend].iter_mut().zip(&xs[ilo..iend]) {
+                let px = x - a[0];
+                let v = ((px * px + py2).sqrt() - radius) as f32;
+                *f = if v < *f { v } else { *f };
+            }
         }
     }
 }

@@ -2,7 +2,9 @@
 //!
 //! Each cell stores the signed distance from its centre to the edge of the
 //! footprint (negative inside, positive outside, `+inf` far away), exact within
-//! a band of [`BAND_CELLS`] cells around the edge. A plain touched/untouched
+//! a band of [`BAND_CELLS`] cells outside the edge and over a cell inside it;
+//! deeper inside, the walk's stamps only keep it negative (see
+//! [`Raster::stamp`]), as the contour never reads it there. A plain touched/untouched
 //! bitmap would only give the outline to a cell; with the distance the
 //! contour of the untouched region is found to a small fraction of a cell by
 //! interpolating where the field crosses zero.
@@ -11,6 +13,11 @@ use crate::error::{Result, VdtError};
 
 /// Width, in cells, of the band outside the footprint where the distance is exact.
 pub const BAND_CELLS: f64 = 2.0;
+
+/// Depth, in cells, inside a stamped capsule beyond which the field is not
+/// exact (see [`Raster::stamp`]). Over one cell, so that a cell next to an
+/// untouched one is never that deep, with half a cell to spare for rounding.
+const DEEP_CELLS: f64 = 1.5;
 
 /// A square-celled raster over the virtual space, in the slice's centred
 /// coordinates (metres). Cell `(i, j)` covers
@@ -39,19 +46,12 @@ impl Raster {
         let ny = (h / cell).ceil().max(1.0);
         let cells = nx * ny;
         if cells > max_cells as f64 {
-            return Err(VdtError::RasterTooLarge {
-                cells: cells as u64,
-                cap: max_cells,
-                cell,
-                extent: (w, h),
-            });
+            return Err(VdtError::RasterTooLarge { cells: cells as u64, cap: max_cells, cell, extent: (w, h) });
         }
         let (nx, ny) = (nx as usize, ny as usize);
         // Centre the grid on the bounding box so the rounding up is shared by both sides.
-        let origin = [
-            (bbox[0] + bbox[2]) * 0.5 - nx as f64 * cell * 0.5,
-            (bbox[1] + bbox[3]) * 0.5 - ny as f64 * cell * 0.5,
-        ];
+        let origin =
+            [(bbox[0] + bbox[2]) * 0.5 - nx as f64 * cell * 0.5, (bbox[1] + bbox[3]) * 0.5 - ny as f64 * cell * 0.5];
         Ok(Raster { nx, ny, origin, cell, field: vec![f32::INFINITY; nx * ny] })
     }
 
@@ -68,10 +68,7 @@ impl Raster {
     /// Centre of cell `(i, j)`.
     #[inline]
     pub fn centre(&self, i: usize, j: usize) -> [f64; 2] {
-        [
-            self.origin[0] + (i as f64 + 0.5) * self.cell,
-            self.origin[1] + (j as f64 + 0.5) * self.cell,
-        ]
+        [self.origin[0] + (i as f64 + 0.5) * self.cell, self.origin[1] + (j as f64 + 0.5) * self.cell]
     }
 
     /// The cell containing `p`, if it lies on the raster.
@@ -88,54 +85,98 @@ impl Raster {
     /// Marks the capsule swept by a disc of radius `radius` moving from `a` to
     /// `b` (a disc when `a == b`). `on_touch(k)` is called for every cell `k`
     /// that this stamp turns from untouched to touched.
+    ///
+    /// Cells more than 1.5 cells inside the capsule get no exact distance,
+    /// only a value no lower than that distance and still below `-cell`: the
+    /// contour interpolates between a touched cell and an untouched
+    /// 4-neighbour, and a cell that deep has none.
     pub fn stamp(&mut self, a: [f64; 2], b: [f64; 2], radius: f64, mut on_touch: impl FnMut(usize)) {
         let c = self.cell;
         let outer = radius + BAND_CELLS * c;
+        let inner = radius - DEEP_CELLS * c;
+        let deep_value = -(DEEP_CELLS * c) as f32;
         let d = [b[0] - a[0], b[1] - a[1]];
         let len2 = d[0] * d[0] + d[1] * d[1];
-        let len = len2.sqrt();
         let inv_len2 = if len2 > 0.0 { 1.0 / len2 } else { 0.0 };
+        let segment = Segment::new(a, b);
+        let inv_c = 1.0 / c;
         let jlo = ceil((a[1].min(b[1]) - outer - self.origin[1]) / c - 0.5).max(0.0) as usize;
         let jhi = floor((a[1].max(b[1]) + outer - self.origin[1]) / c - 0.5);
         if jhi < 0.0 {
             return;
         }
         let jhi = (jhi as usize).min(self.ny.saturating_sub(1));
-        for j in jlo..=jhi {
+        let (x0, nx) = (self.origin[0], self.nx);
+        // The cells of row `j`, half-open: exact `ilo..dlo`, deep `dlo..dhi`,
+        // exact `dhi..iend`.
+        let spans = |j: usize| -> [usize; 4] {
             let y = self.origin[1] + (j as f64 + 0.5) * c;
-            let Some((lo, hi)) = capsule_row(a, b, d, len, outer, y) else { continue };
-            let ilo = ceil((lo - self.origin[0]) / c - 0.5).max(0.0) as usize;
-            let ihi = floor((hi - self.origin[0]) / c - 0.5);
-            if ihi < 0.0 {
-                continue;
+            let ([lo, hi], deep) = segment.chords(outer, inner.max(0.0), y);
+            if lo > hi {
+                return [0; 4];
             }
-            let ihi = (ihi as usize).min(self.nx - 1);
-            let row = j * self.nx;
-            let py = y - a[1];
-            for i in ilo..=ihi {
-                let k = row + i;
-                let old = self.field[k];
-                // The stamp can only lower a cell closer than `old + radius` to
-                // the segment; the others are told apart without a square root.
-                // The relative margin dwarfs the rounding of the squared test,
-                // so the skipped cells are exactly those `v < old` would reject.
-                let reach = old as f64 + radius;
-                if reach <= 0.0 {
-                    continue;
+            let ilo = ceil((lo - x0) / c - 0.5).max(0.0) as usize;
+            let ihi = floor((hi - x0) / c - 0.5);
+            if ihi < 0.0 {
+                return [0; 4];
+            }
+            let iend = (ihi as usize).min(nx - 1) + 1;
+            if inner > 0.0 && deep[0] <= deep[1] {
+                let l = (ceil((deep[0] - x0) * inv_c - 0.5).max(0.0) as usize).max(ilo);
+                let h = ((floor((deep[1] - x0) * inv_c - 0.5) + 1.0).max(0.0) as usize).min(iend);
+                if l < h {
+                    return [ilo, l, h, iend];
                 }
-                let px = self.origin[0] + (i as f64 + 0.5) * c - a[0];
-                let t = ((px * d[0] + py * d[1]) * inv_len2).clamp(0.0, 1.0);
-                let (qx, qy) = (px - t * d[0], py - t * d[1]);
-                let q2 = qx * qx + qy * qy;
-                if q2 > reach * reach * (1.0 + 1e-9) {
-                    continue;
-                }
-                let v = (q2.sqrt() - radius) as f32;
-                if v < old {
-                    if old > 0.0 && v <= 0.0 {
-                        on_touch(k);
+            }
+            [ilo, iend, iend, iend]
+        };
+        // Rows a block at a time: first their spans, then their cells. The
+        // spans come out of long chains of square roots and divisions, one
+        // chain per row; apart from the cell loops, the chains of a block run
+        // side by side in the pipeline instead of stalling one row each.
+        const BLOCK: usize = 16;
+        let mut block = [[0usize; 4]; BLOCK];
+        for j0 in (jlo..=jhi).step_by(BLOCK) {
+            let rows = j0..(j0 + BLOCK).min(jhi + 1);
+            for (s, j) in block.iter_mut().zip(rows.clone()) {
+                *s = spans(j);
+            }
+            for (&[ilo, dlo, dhi, iend], j) in block.iter().zip(rows) {
+                let py = self.origin[1] + (j as f64 + 0.5) * c - a[1];
+                let row = j * nx;
+                let field = &mut self.field[row..row + nx];
+                // Lowers cell `i` of the row to its exact distance; whether that touched it.
+                let exact = |f: &mut f32, i: usize| -> bool {
+                    let old = *f;
+                    // Through i64: one instruction, where usize -> f64 takes several.
+                    let px = x0 + (i as i64 as f64 + 0.5) * c - a[0];
+                    let t = ((px * d[0] + py * d[1]) * inv_len2).clamp(0.0, 1.0);
+                    let (qx, qy) = (px - t * d[0], py - t * d[1]);
+                    let v = ((qx * qx + qy * qy).sqrt() - radius) as f32;
+                    let new = if v < old { v } else { old };
+                    *f = new;
+                    old > 0.0 && new <= 0.0
+                };
+                for (i, f) in (ilo..dlo).zip(&mut field[ilo..dlo]) {
+                    if exact(f, i) {
+                        on_touch(row + i);
                     }
-                    self.field[k] = v;
+                }
+                // Deep cells are never an end of the contour's interpolation
+                // (their 4-neighbours are all touched), so they are only marked
+                // touched, with a value no deeper than their true distance.
+                for (i, f) in (dlo..dhi).zip(&mut field[dlo..dhi]) {
+                    if *f > 0.0 {
+                        on_touch(row + i);
+                    }
+                    if deep_value < *f {
+                        *f = deep_value;
+                    }
+                }
+                for (i, f) in (dhi..iend).zip(&mut field[dhi..iend]) {
+                    if exact(f, i) {
+                        on_touch(row + i);
+                    }
                 }
             }
         }
@@ -154,7 +195,11 @@ impl Raster {
 pub(crate) fn floor(x: f64) -> f64 {
     if x.abs() < 4.0e15 {
         let t = x as i64 as f64;
-        if t > x { t - 1.0 } else { t }
+        if t > x {
+            t - 1.0
+        } else {
+            t
+        }
     } else {
         x.floor()
     }
@@ -165,54 +210,94 @@ pub(crate) fn floor(x: f64) -> f64 {
 pub(crate) fn ceil(x: f64) -> f64 {
     if x.abs() < 4.0e15 {
         let t = x as i64 as f64;
-        if t < x { t + 1.0 } else { t }
+        if t < x {
+            t + 1.0
+        } else {
+            t
+        }
     } else {
         x.ceil()
     }
 }
 
-/// The x-interval where the horizontal line at `y` meets the capsule of
-/// radius `outer` around segment `a`-`b` (`d = b - a`, `len = |d|`).
-fn capsule_row(a: [f64; 2], b: [f64; 2], d: [f64; 2], len: f64, outer: f64, y: f64) -> Option<(f64, f64)> {
-    let mut lo = f64::INFINITY;
-    let mut hi = f64::NEG_INFINITY;
-    for e in [a, b] {
-        let dy = y - e[1];
-        let s = outer * outer - dy * dy;
-        if s >= 0.0 {
-            let h = s.sqrt();
-            lo = lo.min(e[0] - h);
-            hi = hi.max(e[0] + h);
-        }
+/// A segment `a`-`b` with what its row chords need: `d = b - a`, `len = |d|`,
+/// `u = d / len`.
+struct Segment {
+    a: [f64; 2],
+    b: [f64; 2],
+    len: f64,
+    u: [f64; 2],
+}
+
+impl Segment {
+    fn new(a: [f64; 2], b: [f64; 2]) -> Self {
+        let d = [b[0] - a[0], b[1] - a[1]];
+        let len = (d[0] * d[0] + d[1] * d[1]).sqrt();
+        let u = if len > 0.0 { [d[0] / len, d[1] / len] } else { [0.0, 0.0] };
+        Segment { a, b, len, u }
     }
-    if len > 0.0 {
-        // The band between the end circles: 0 <= t <= len and |n| <= outer, both
-        // linear in x along the row (t along the segment, n across it).
-        let (ux, uy) = (d[0] / len, d[1] / len);
-        let py = y - a[1];
-        let mut blo = f64::NEG_INFINITY;
-        let mut bhi = f64::INFINITY;
-        let mut clip = |slope: f64, offset: f64, min: f64, max: f64| {
-            // min <= slope * px + offset <= max, px = x - a.x
-            if slope.abs() < 1e-300 {
-                if offset < min || offset > max {
-                    blo = f64::INFINITY;
-                    bhi = f64::NEG_INFINITY;
+
+    /// The x-intervals `[lo, hi]` where the horizontal line at `y` meets the
+    /// capsules of radius `outer` and `inner <= outer` around the segment
+    /// (`lo > hi` if it misses). The outer one is exact to rounding; the inner
+    /// one, which only needs to be right to well under a cell, reuses the
+    /// outer one's divisions.
+    fn chords(&self, outer: f64, inner: f64, y: f64) -> ([f64; 2], [f64; 2]) {
+        let (a, b) = (self.a, self.b);
+        let mut o = [f64::INFINITY, f64::NEG_INFINITY];
+        let mut n = [f64::INFINITY, f64::NEG_INFINITY];
+        for e in [a, b] {
+            let dy2 = (y - e[1]) * (y - e[1]);
+            let s = outer * outer - dy2;
+            if s >= 0.0 {
+                let h = s.sqrt();
+                o = [o[0].min(e[0] - h), o[1].max(e[0] + h)];
+                let s = inner * inner - dy2;
+                if s >= 0.0 {
+                    let h = s.sqrt();
+                    n = [n[0].min(e[0] - h), n[1].max(e[0] + h)];
                 }
-            } else {
-                let (p, q) = ((min - offset) / slope, (max - offset) / slope);
-                blo = blo.max(p.min(q));
-                bhi = bhi.min(p.max(q));
             }
-        };
-        clip(ux, py * uy, 0.0, len);
-        clip(-uy, py * ux, -outer, outer);
-        if blo <= bhi {
-            lo = lo.min(blo + a[0]);
-            hi = hi.max(bhi + a[0]);
         }
+        if self.len > 0.0 {
+            // The band between the end circles: 0 <= t <= len and |n| <= outer, both
+            // linear in x along the row (t along the segment, n across it).
+            let [ux, uy] = self.u;
+            let py = y - a[1];
+            // min <= slope * px + offset <= max (px = x - a.x), as an interval of px.
+            let clip = |slope: f64, offset: f64, min: f64, max: f64| {
+                if slope.abs() < 1e-300 {
+                    if offset < min || offset > max {
+                        [f64::INFINITY, f64::NEG_INFINITY]
+                    } else {
+                        [f64::NEG_INFINITY, f64::INFINITY]
+                    }
+                } else {
+                    let (p, q) = ((min - offset) / slope, (max - offset) / slope);
+                    [p.min(q), p.max(q)]
+                }
+            };
+            let along = clip(ux, py * uy, 0.0, self.len);
+            let across = clip(-uy, py * ux, -outer, outer);
+            let (blo, bhi) = (along[0].max(across[0]), along[1].min(across[1]));
+            if blo <= bhi {
+                o = [o[0].min(blo + a[0]), o[1].max(bhi + a[0])];
+            }
+            // The inner band across: the outer one narrowed about its middle
+            // (unless the row runs along the segment and the band is all or nothing).
+            let across = if across[0].is_finite() {
+                let (mid, half) = ((across[0] + across[1]) * 0.5, (across[1] - across[0]) * 0.5 * (inner / outer));
+                [mid - half, mid + half]
+            } else {
+                clip(-uy, py * ux, -inner, inner)
+            };
+            let (blo, bhi) = (along[0].max(across[0]), along[1].min(across[1]));
+            if blo <= bhi {
+                n = [n[0].min(blo + a[0]), n[1].max(bhi + a[0])];
+            }
+        }
+        (o, n)
     }
-    (lo <= hi).then_some((lo, hi))
 }
 
 #[cfg(test)]
@@ -221,8 +306,21 @@ mod tests {
 
     #[test]
     fn stamp_covers_exactly_the_capsule() {
+        // Slanted, along a row, along a column, a disc.
+        let cases = [
+            ([-0.0503, -0.0311], [0.0437, 0.0612]),
+            ([-0.0503, 0.0107], [0.0437, 0.0107]),
+            ([0.0107, -0.0503], [0.0107, 0.0437]),
+            ([0.01213, -0.00771], [0.01213, -0.00771]),
+        ];
+        for (a, b) in cases {
+            stamp_case(a, b);
+        }
+    }
+
+    fn stamp_case(a: [f64; 2], b: [f64; 2]) {
         let mut r = Raster::new([-0.1, -0.1, 0.1, 0.1], 0.02, 0.001, 1 << 20).unwrap();
-        let (a, b, rad) = ([-0.0503, -0.0311], [0.0437, 0.0612], 0.01);
+        let rad = 0.01;
         let mut n = 0;
         r.stamp(a, b, rad, |_| n += 1);
         let mut expected = 0;
@@ -230,8 +328,9 @@ mod tests {
             for i in 0..r.nx {
                 let p = r.centre(i, j);
                 let d = [b[0] - a[0], b[1] - a[1]];
-                let t = (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / (d[0] * d[0] + d[1] * d[1]))
-                    .clamp(0.0, 1.0);
+                let len2 = d[0] * d[0] + d[1] * d[1];
+                let t = if len2 > 0.0 { ((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / len2 } else { 0.0 };
+                let t = t.clamp(0.0, 1.0);
                 let dist = ((p[0] - a[0] - t * d[0]).powi(2) + (p[1] - a[1] - t * d[1]).powi(2)).sqrt();
                 let v = r.field[j * r.nx + i];
                 if dist <= rad {
@@ -239,9 +338,11 @@ mod tests {
                     assert!(v <= 0.0);
                 }
                 if dist <= rad + BAND_CELLS * r.cell {
-                    assert!((v as f64 - (dist - rad)).abs() < 1e-6, "{v} vs {}", dist - rad);
+                    // Exact, except deep inside, where only the depth is bounded.
+                    let want = (dist - rad).max(-DEEP_CELLS * r.cell);
+                    assert!((v as f64 - want).abs() < 1e-6, "{v} vs {want}");
                 } else {
-                    assert!(v.is_infinite());
+                    assert!(v.is_infinite(), "{a:?} {b:?} {i} {j} {dist} {v}");
                 }
             }
         }
