@@ -6,8 +6,8 @@ Subsets (as in the paper): DBH slices at 1.3 m ("ideal"), stem slices every
 0.5 m up to the crown base ("medium"), first-order branch bases ("low").
 Truth is the tape diameter of the true outline (hull perimeter / pi).
 Slices are cut where the truth says the sections are (5 cm slabs
-perpendicular to the true axis), so measurement is judged apart from tree
-finding.
+perpendicular to the true axis; 30 cm for the cylinder fit, which needs
+length to find an axis), so measurement is judged apart from tree finding.
 
     python benches/accuracy.py                 # all tables (about 15 min on 2 cores)
     python benches/accuracy.py --quick         # the default condition only
@@ -40,6 +40,9 @@ def make_slices(preset: str, *, seed: int = 0, scanners: int = 5, noise: float =
     pos = pos[{1: [4], 3: [0, 2, 4], 5: [0, 1, 2, 3, 4]}[scanners]]
     scan = scene.scan(pos, range_sigma=noise, seed=seed)
     crown_base = scan.truth.trees.set_index("tree_id")["crown_base_height"]
+    # Cylinders need a longer section than a 5 cm slab to find their axis: 30 cm.
+    key = lambda t: (t["tree_id"], t["kind"], t["part_id"], round(t["s"], 6))
+    long = {key(s.truth): s.xyz for s in truth_slices(scan.points, scan.truth.sections, thickness=0.3)}
     out = []
     for s in truth_slices(scan.points, scan.truth.sections):
         t = s.truth
@@ -47,35 +50,44 @@ def make_slices(preset: str, *, seed: int = 0, scanners: int = 5, noise: float =
             continue  # above the crown base the stem is among branches: not in the paper's subset
         if len(s.xy) < 10:
             continue
-        out.append(s)
+        out.append((s, long.get(key(s.truth), s.xyz)))
     return out
 
 
 def measure(slices: list, tape: str) -> pd.DataFrame:
     """One row per slice and method: truth and estimate (m), NaN if no answer."""
     rows = []
+    cylinders = [c for _, c in slices]
+    slices = [s for s, _ in slices]
     xy = [s.xy for s in slices]
     tapes = {
-        "VDT, paper (raw points, gaps filled)": dict(noise="off", fill_gaps="paper"),
-        "VDT (noise compensated, gaps filled)": dict(fill_gaps="paper"),
-        "VDT, no gap filling": dict(),
+        "VDT as in the paper (raw points, paper's gap filling)": dict(noise="off", fill_gaps="paper"),
+        "VDT (noise compensated, paper's gap filling)": dict(fill_gaps="paper"),
+        "VDT (noise compensated, geometric gap filling)": dict(fill_gaps="geometric"),
+        "VDT (noise compensated, no gap filling)": dict(),
     }
     for name, kw in tapes.items():
         ms = vdt.measure_slices(xy, method=tape, on_error="record", **kw)
         rows += [(s, name, m.girth_diameter) for s, m in zip(slices, ms)]
+    def plausible(fit, pts) -> float:
+        # A fit that did not converge, or wider than three times the points
+        # it was given, is counted as no answer rather than as a number.
+        span = float(np.ptp(pts[:, :2], axis=0).max())
+        return fit.diameter if fit.converged and fit.diameter < 3 * span else np.nan
+
     for method in CIRCLES:
         for s in slices:
             try:
-                d = vdt.fit_circle(s.xy, method=method).diameter
+                d = plausible(vdt.fit_circle(s.xy, method=method), s.xy)
             except (ValueError, RuntimeError):
                 d = np.nan
             rows.append((s, f"circle {method}" if method != "hull" else "convex hull", d))
-    for s in slices:
+    for s, xyz in zip(slices, cylinders):
         try:
-            d = vdt.fit_cylinder(s.xyz).diameter
+            d = plausible(vdt.fit_cylinder(xyz), xyz)
         except (ValueError, RuntimeError):
             d = np.nan
-        rows.append((s, "cylinder", d))
+        rows.append((s, "cylinder (30 cm section)", d))
     return pd.DataFrame([{
         "subset": s.truth["kind"], "tree_id": s.truth["tree_id"], "s": s.truth["s"], "n_points": len(s.xy),
         "method": m, "truth": s.truth["girth_diameter"], "estimate": d,

@@ -93,9 +93,10 @@ ROTATION_STEPS = 180
 #: :func:`fill_gaps` refuses an ellipse whose major axis is longer than this
 #: many times the recorded points' largest extent (their farthest pair): the
 #: recorded arc is then too short or too noisy to say where the rest of the
-#: outline runs (a 60-degree arc of a circle is at 2), and the synthetic
+#: outline runs (a 60-degree arc of a circle is at 2, a 90-degree arc at
+#: 1.41), and the synthetic
 #: boundary would be invented, metres long.
-MAX_AXIS_FACTOR = 2.0
+MAX_AXIS_FACTOR = 1.5
 #: Rounds of filling: after each, gaps are judged again with the detector the
 #: tape would derive from the filled slice (only when no detector is given).
 _FILL_ROUNDS = 4

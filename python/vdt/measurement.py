@@ -159,8 +159,10 @@ class SliceMeasurement:
         diagnostics: What the tape did.
         footprint_distance: Signed distance (m) from each raster cell's centre
             to the footprint's edge, negative inside the footprint, ``+inf``
-            far outside it; shape ``(ny, nx)``, row ``j`` at ``y = origin[1] +
-            (j + 0.5) * cell``. ``None`` when not kept.
+            far outside it; exact within two cells of the edge (deeper inside
+            the footprint it is only a negative bound); shape ``(ny, nx)``,
+            row ``j`` at ``y = origin[1] + (j + 0.5) * cell``. ``None`` when
+            not kept.
         origin: Lower-left corner of the raster (m).
         cell: Raster cell size (m).
         error: Why the slice failed, when it did (batches with
