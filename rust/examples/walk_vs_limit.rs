@@ -1,3 +1,7 @@
+//! Walk against exact limit on three shapes (circle, lobed, fluted): areas,
+//! girths, bounces and times, for three seeds.
+//!
+//! `cargo run --release -p vdt-core --example walk_vs_limit [tol] [window]`
 use std::time::Instant;
 use vdt::{measure_slice, Method, TapeParams, TapeRun};
 
@@ -29,5 +33,3 @@ fn main() {
         }
     }
 }
-#[allow(dead_code)]
-fn phases() {}

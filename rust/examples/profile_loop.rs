@@ -1,3 +1,5 @@
+//! A tight loop over one slice, for profilers (`perf record`):
+//! `cargo run --release -p vdt-core --example profile_loop [walk]`.
 use vdt::{measure_slice, Method, TapeParams};
 fn main() {
     let n = 2000;
