@@ -37,7 +37,7 @@ def main() -> None:
     stem = circle(0.15)
     walk_slices = [stem.sample(2000, seed=k) for k in range(args.walk_slices)]
     limit_slices = [stem.sample(2000, seed=k) for k in range(args.limit_slices)]
-    m = vdt.measure_slice(walk_slices[0], method="limit")
+    m = vdt.measure_slice(walk_slices[0], method="limit", noise="off")
     print(f"# vdt {vdt.__version__} tape speed, {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} cores, {time.strftime('%Y-%m-%d')}")
     print(f"slice: 30 cm circle, 2000 points, cell {m.params['cell'] * 1000:.2f} mm, "
@@ -46,35 +46,42 @@ def main() -> None:
 
     rows = []
     res = {}
-    for method, slices in (("limit", limit_slices), ("walk", walk_slices)):
-        for threads in (1, 2):
-            r, out = rate(slices, threads, method=method)
-            res[method, threads] = r
-            extra = ""
-            if method == "walk":
-                b = np.mean([o.diagnostics.bounces for o in out])
-                extra = f"{b:.0f} bounces/slice, {b * r:,.0f} bounces/s"
-            rows.append((method, threads, r, extra))
-    print("| method | threads | slices/s | notes |")
-    print("| --- | --- | --- | --- |")
-    for method, threads, r, extra in rows:
-        print(f"| {method} | {threads} | {r:,.1f} | {extra} |")
-    for method in ("limit", "walk"):
-        print(f"\n{method}: 2 threads / 1 thread = {res[method, 2] / res[method, 1]:.2f}x")
+    # The tape itself (noise="off"), then the default path with noise compensation.
+    for noise in ("off", "compensate"):
+        for method, slices in (("limit", limit_slices), ("walk", walk_slices)):
+            if noise == "compensate":
+                slices = slices[: len(walk_slices)]
+            for threads in (1, 2):
+                r, out = rate(slices, threads, method=method, noise=noise)
+                res[noise, method, threads] = r
+                extra = ""
+                if method == "walk":
+                    b = np.mean([o.diagnostics.bounces for o in out])
+                    extra = f"{b:.0f} bounces/slice, {b * r:,.0f} bounces/s"
+                rows.append((method, noise, threads, r, extra))
+    print("| method | noise | threads | slices/s | notes |")
+    print("| --- | --- | --- | --- | --- |")
+    for method, noise, threads, r, extra in rows:
+        print(f"| {method} | {noise} | {threads} | {r:,.1f} | {extra} |")
+    print()
+    for noise in ("off", "compensate"):
+        for method in ("limit", "walk"):
+            print(f"- {method}, noise={noise}: 2 threads / 1 thread = "
+                  f"{res[noise, method, 2] / res[noise, method, 1]:.2f}x")
 
     # Bounces and time until the walk is within 0.1 % of the limit.
     print("\n| shape | seed | bounces to 0.1 % | time to 0.1 % (ms) | default stop: bounces | error at stop |")
     print("| --- | --- | --- | --- | --- | --- |")
     for shape in (circle(0.15), lobed(0.15, 0.15, 5)):
         xy = shape.sample(2000, seed=1)
-        exact = vdt.measure_slice(xy, method="limit").area
+        exact = vdt.measure_slice(xy, method="limit", noise="off").area
         for seed in range(3):
-            full = vdt.measure_slice(xy, seed=seed)
+            full = vdt.measure_slice(xy, seed=seed, noise="off")
             budgets = np.unique(np.geomspace(200, full.diagnostics.bounces, 25).astype(int))
             hit = None
             for b in budgets:
                 t0 = time.perf_counter()
-                w = vdt.measure_slice(xy, seed=seed, max_bounces=int(b), keep_footprint=False)
+                w = vdt.measure_slice(xy, seed=seed, max_bounces=int(b), keep_footprint=False, noise="off")
                 dt = time.perf_counter() - t0
                 if w.closed and abs(w.area / exact - 1) < 1e-3:
                     hit = (w.diagnostics.bounces, dt * 1000)

@@ -37,6 +37,8 @@ MAX_NEIGHBOURS = 160
 #: Smallest and largest fit window, as metres and as a fraction of the slice's extent.
 MIN_WINDOW = 0.008
 MAX_WINDOW_FRACTION = 0.25
+#: Points at which the first, rough noise estimate is taken.
+SIGMA_PROBES = 300
 #: Width of the local fits in noise sigmas: wide enough to average the noise
 #: across the surface, narrow enough to follow its shape.
 WINDOW_SIGMAS = 6.0
@@ -67,13 +69,14 @@ class SurfaceFit:
 
 
 def _local_fit(xy: npt.NDArray[np.float64], tree: cKDTree, k: int, window: float):
+    # ``xy`` are the points to fit at, all of them points of ``tree``.
     """Per point, a weighted quadratic fit of its ``k`` nearest neighbours in
     the frame of their principal axes. Returns the projected points, the
     unit normals of the fits there, and the residuals scaled to the noise's
     own variance (a residual of a fit that includes its point is smaller
     than the noise by a factor known from the fit's hat matrix)."""
     _, idx = tree.query(xy, k=k)
-    nb = xy[idx]  # (n, k, 2); the point itself is its own nearest neighbour, column 0
+    nb = tree.data[idx]  # (n, k, 2); the point itself is its own nearest neighbour, column 0
     c = nb.mean(axis=1)
     q = nb - c[:, None, :]
     cov = np.einsum("nki,nkj->nij", q, q)
@@ -83,12 +86,13 @@ def _local_fit(xy: npt.NDArray[np.float64], tree: cKDTree, k: int, window: float
     ys = np.einsum("nki,ni->nk", q, nrm)
     w = np.exp(-0.5 * (xs / (window / 2)) ** 2)
     a = np.stack([np.ones_like(xs), xs, xs * xs], axis=-1)  # (n, k, 3)
-    ata_inv = np.linalg.inv(np.einsum("nk,nki,nkj->nij", w, a, a) + 1e-18 * np.eye(3))
-    coef = np.einsum("nij,nk,nkj,nk->ni", ata_inv, w, a, ys)
+    wa = a * w[..., None]
+    ata_inv = np.linalg.inv(np.matmul(wa.transpose(0, 2, 1), a) + 1e-18 * np.eye(3))
+    # Hat-matrix row of the point: var(residual) = sigma^2 * sum_j (delta_0j - H_0j)^2.
+    h = np.matmul(np.matmul(a[:, :1, :], ata_inv), wa.transpose(0, 2, 1))[:, 0, :]  # (n, k)
+    coef = np.matmul(ata_inv, np.matmul(wa.transpose(0, 2, 1), ys[..., None]))[..., 0]
     xi, yi = xs[:, 0], ys[:, 0]
     yf = coef[:, 0] + coef[:, 1] * xi + coef[:, 2] * xi * xi
-    # Hat-matrix row of the point: var(residual) = sigma^2 * sum_j (delta_0j - H_0j)^2.
-    h = np.einsum("ni,nij,nkj,nk->nk", a[:, 0, :], ata_inv, a, w)
     h[:, 0] -= 1.0
     shrink = np.sqrt(np.maximum(np.einsum("nk,nk->n", h, h), 1e-12))
     # The normal of the fitted curve at the point, not of the chord.
@@ -138,12 +142,13 @@ def fit_surface(xy: npt.ArrayLike) -> SurfaceFit:
         return SurfaceFit.unchanged(xy)
     tree = cKDTree(xy)
     extent = float(np.ptp(xy, axis=0).max())
+    # First pass, wide window, for a rough sigma only: a spread-out subset of the points is enough.
+    probe = xy[:: max(1, n // SIGMA_PROBES)]
     window = max(extent / 8, MIN_WINDOW)
-    for _ in range(2):
-        k = _neighbours_for(window, n, extent)
-        proj, normal, res = _local_fit(xy, tree, k, window)
-        sigma = _robust_sigma(res)
-        window = float(np.clip(WINDOW_SIGMAS * sigma, MIN_WINDOW, MAX_WINDOW_FRACTION * extent))
+    _, _, res = _local_fit(probe, tree, _neighbours_for(window, n, extent), window)
+    window = float(np.clip(WINDOW_SIGMAS * _robust_sigma(res), MIN_WINDOW, MAX_WINDOW_FRACTION * extent))
+    proj, normal, res = _local_fit(xy, tree, _neighbours_for(window, n, extent), window)
+    sigma = _robust_sigma(res)
     return SurfaceFit(proj, normal, res, float(sigma), window)
 
 
