@@ -1,0 +1,27 @@
+"""The command line: `vdt demo` and `vdt simulate` write what they promise."""
+
+import pandas as pd
+
+from vdt.cli import main
+from vdt.pointcloud import PointCloud
+
+
+def test_demo_prints_truth_beside_measurement_and_writes_figures(tmp_path, capsys):
+    assert main(["demo", "-o", str(tmp_path), "--method", "limit"]) == 0
+    out = capsys.readouterr().out
+    assert "true tape D" in out and "circle r=0.15" in out
+    assert (tmp_path / "demo-footprints.png").stat().st_size > 10_000
+    assert (tmp_path / "demo-walk.png").stat().st_size > 10_000
+
+
+def test_simulate_writes_a_laz_and_its_truth(tmp_path, capsys):
+    path = tmp_path / "plot.laz"
+    assert main(["simulate", "--preset", "rubber-5y", "-o", str(path), "--resolution", "8"]) == 0
+    trees = pd.read_csv(tmp_path / "plot_trees.csv")
+    sections = pd.read_csv(tmp_path / "plot_sections.csv")
+    assert len(trees) == 10 and {"tree_id", "x", "y", "dbh", "height"} <= set(trees.columns)
+    assert set(sections.kind) == {"dbh", "stem", "branch_base"}
+    pc = PointCloud.read_las(path)
+    assert len(pc) > 10_000
+    assert set(pc["tree_id"]) == set(range(10)) | {-1}
+    assert "10 trees" in capsys.readouterr().out
