@@ -417,3 +417,24 @@ def test_bad_options_raise():
         fill_gaps(xy, buffer=0.0)
     with pytest.raises(ValueError, match="loss"):
         fit_ellipse(xy, "geometric", loss="l2")
+
+
+def test_auto_fill_takes_a_circle_on_a_short_arc_and_an_ellipse_on_a_long_one():
+    import math
+
+    import vdt
+    from vdt.synthetic import circle as circle_outline
+    from vdt.synthetic import ellipse as ellipse_outline
+
+    # 120 degrees recorded: too little for an ellipse's five parameters.
+    short = circle_outline(0.05).sample(400, noise=0.001, gaps=[(2 * math.pi / 3, 2 * math.pi)], seed=5)
+    f = fill_gaps(short, method="auto")
+    assert f.ellipse.method == "circle" and f.filled
+    m = vdt.measure_slice(short, method="limit", fill_gaps="auto")
+    assert m.closed and abs(m.girth_diameter - 0.10) < 0.004
+    # 270 degrees of an ellipse: the ellipse is kept.
+    shape = ellipse_outline(0.15, 0.09, 0.2)
+    long = shape.sample(1500, gaps=[(0.0, math.pi / 2)], seed=5)
+    g = fill_gaps(long, method="auto")
+    assert g.ellipse.method == "geometric"
+    assert vdt.measure_slice(long, method="limit", fill_gaps="auto").area == pytest.approx(shape.area, rel=0.02)

@@ -167,4 +167,4 @@ def test_gap_filling_closes_an_occluded_noisy_slice(fill):
     assert m.gap_fill.n_synthetic > 0 and m.gap_fill.completeness.grade == "medium"
     assert np.array_equal(m.points, xy)  # the recorded points are kept as they were
     with pytest.raises(ValueError, match="fill_gaps"):
-        vdt.measure_slice(xy, fill_gaps="circle")
+        vdt.measure_slice(xy, fill_gaps="spline")

@@ -65,6 +65,7 @@ __all__ = [
 FloatArray = npt.NDArray[np.float64]
 Grade = Literal["ideal", "medium", "low"]
 FitMethod = Literal["paper", "geometric"]
+FillMethod = Literal["auto", "paper", "geometric", "circle"]
 
 # --- completeness classes -------------------------------------------------
 #: A slice is "ideal" when the detector can pass none of its gaps and at
@@ -611,8 +612,8 @@ def fit_ellipse(
             unknown method.
         TypeError: non-numeric points.
     """
-    if method not in ("paper", "geometric"):
-        raise ValueError(f'method must be "paper" or "geometric", got {method!r}')
+    if method not in ("auto", "paper", "geometric", "circle"):
+        raise ValueError(f'method must be "auto", "paper", "geometric" or "circle", got {method!r}')
     if loss not in ("linear", "soft_l1", "huber", "cauchy", "arctan"):
         raise ValueError(f"unknown loss {loss!r}; use linear, soft_l1, huber, cauchy or arctan")
     if f_scale is not None and not (np.isfinite(f_scale) and f_scale > 0):
@@ -919,7 +920,7 @@ def _fill_round(pts: FloatArray, gaps: _Gaps, todo: npt.NDArray[np.intp], e: Ell
 def fill_gaps(
     xy: npt.ArrayLike,
     *,
-    method: FitMethod = "paper",
+    method: FillMethod = "paper",
     detector_radius: float | None = None,
     spacing: float | None = None,
     buffer: float | None = None,
@@ -929,7 +930,12 @@ def fill_gaps(
     """Closes every gap of a slice the tape's detector could pass with
     synthetic boundary points along a fitted ellipse (the paper's amelioration).
 
-    1. An ellipse is fitted (:func:`fit_ellipse` with ``method``).
+    1. An ellipse is fitted (:func:`fit_ellipse` with ``method``), or with
+       ``method="circle"`` a circle (geometric least squares; the paper's
+       Figure 3c draws one). ``method="auto"`` takes the geometric ellipse
+       when at least half the outline is recorded and the ellipse is
+       plausible (see below), else the circle: on a short arc an ellipse's
+       five parameters are barely determined, a circle's three are.
     2. Points are sorted by angle around its centre; a gap between angular
        neighbours the detector could pass (chord and empty wedge both wider
        than its diameter ``2 (detector_radius + point_radius)``, see
@@ -953,7 +959,7 @@ def fill_gaps(
 
     Args:
         xy: Points ``(n, 2)`` in metres, ``n >= 5``.
-        method: Ellipse fit, ``"paper"`` or ``"geometric"``.
+        method: ``"paper"``, ``"geometric"``, ``"circle"`` or ``"auto"``.
         detector_radius: The detector the slice will be measured with (m);
             default the tape's own rule (:func:`vdt.tape.default_params`).
         spacing: Spacing of the synthetic points (m). Default half the
@@ -975,8 +981,8 @@ def fill_gaps(
             spacing the detector could pass, or an ellipse longer than
             ``MAX_AXIS_FACTOR`` times the points' extent.
     """
-    if method not in ("paper", "geometric"):
-        raise ValueError(f'method must be "paper" or "geometric", got {method!r}')
+    if method not in ("auto", "paper", "geometric", "circle"):
+        raise ValueError(f'method must be "auto", "paper", "geometric" or "circle", got {method!r}')
     pts = _finite_points(xy, 5, "gap filling")
     _check_not_collinear(pts, "fill_gaps")
     params = _detector(pts, detector_radius, point_radius)
@@ -991,14 +997,31 @@ def fill_gaps(
     elif not (np.isfinite(buffer) and buffer > 0):
         raise ValueError(f"buffer must be a positive length in metres, got {buffer!r}")
 
-    e = fit_ellipse(pts, method, loss=loss)
+    p0, p1 = _farthest_pair(pts - pts.mean(axis=0))
+    extent = float(np.hypot(*(p1 - p0)))
+
+    def circle() -> Ellipse:
+        cx, cy, r = _circle_fit(pts)
+        return _make_ellipse(cx, cy, r, r, 0.0, pts, "circle")
+
+    if method == "circle":
+        e = circle()
+    else:
+        try:
+            e = fit_ellipse(pts, "geometric" if method == "auto" else method, loss=loss)
+        except ValueError:
+            if method != "auto":
+                raise
+            e = circle()
     radius = float(np.median(np.hypot(pts[:, 0] - e.centre[0], pts[:, 1] - e.centre[1])))
     comp, gaps = _grade(pts, e.centre, radius, params)
+    if method == "auto" and e.method != "circle" and (comp.grade == "low" or 2.0 * e.a > MAX_AXIS_FACTOR * extent):
+        e = circle()
+        radius = float(np.median(np.hypot(pts[:, 0] - e.centre[0], pts[:, 1] - e.centre[1])))
+        comp, gaps = _grade(pts, e.centre, radius, params)
     todo = np.flatnonzero(_passable(gaps, diameter))
     if len(todo) == 0:
         return FilledSlice(pts, np.zeros(len(pts), dtype=bool), e, comp, (), float(spacing), False)
-    p0, p1 = _farthest_pair(pts - pts.mean(axis=0))
-    extent = float(np.hypot(*(p1 - p0)))
     if 2.0 * e.a > MAX_AXIS_FACTOR * extent:
         raise ValueError(
             f"fill_gaps: the {method} ellipse (major axis {2 * e.a:.3g} m) is more than {MAX_AXIS_FACTOR:g} times "

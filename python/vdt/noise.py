@@ -8,7 +8,8 @@ noise sigmas in diameter. Two steps, neither presupposing a shape:
 1. **Denoise.** Around each point, the surface is fitted by a weighted local
    quadratic in the frame of its neighbours' principal axes (a moving
    least-squares fit); the point moves along the local normal onto the fit.
-   The residuals give the noise, ``sigma`` (a robust standard deviation).
+   The residuals give the noise, ``sigma`` (a robust standard deviation);
+   points farther than four sigmas from their fit are strays and stay put.
 2. **Compensate.** Denoising also flattens the bark's real ridges, on which a
    tape rides. So the denoised points get fresh noise of the estimated sigma
    along their normals, and the tape is run on both the raw and the
@@ -37,6 +38,8 @@ MAX_NEIGHBOURS = 160
 #: Smallest and largest fit window, as metres and as a fraction of the slice's extent.
 MIN_WINDOW = 0.008
 MAX_WINDOW_FRACTION = 0.25
+#: A point farther than this many sigmas from its local fit is left in place.
+OUTLIER_SIGMAS = 4.0
 #: Points at which the first, rough noise estimate is taken.
 SIGMA_PROBES = 300
 #: Width of the local fits in noise sigmas: wide enough to average the noise
@@ -149,6 +152,10 @@ def fit_surface(xy: npt.ArrayLike) -> SurfaceFit:
     window = float(np.clip(WINDOW_SIGMAS * _robust_sigma(res), MIN_WINDOW, MAX_WINDOW_FRACTION * extent))
     proj, normal, res = _local_fit(xy, tree, _neighbours_for(window, n, extent), window)
     sigma = _robust_sigma(res)
+    # A point far off its neighbours' surface is a stray (a twig, a leaf, a
+    # mixed pixel), not noise; its fit is an extrapolation. It stays where it is.
+    stray = ~(np.linalg.norm(proj - xy, axis=1) <= OUTLIER_SIGMAS * max(sigma, 1e-9))
+    proj[stray] = xy[stray]
     return SurfaceFit(proj, normal, res, float(sigma), window)
 
 

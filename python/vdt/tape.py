@@ -28,17 +28,17 @@ __all__ = ["measure_slice", "measure_slices", "default_params"]
 
 Method = Literal["walk", "limit"]
 Noise = Literal["compensate", "denoise", "off"]
-FillMethod = Literal["geometric", "paper"]
+FillMethod = Literal["auto", "geometric", "paper", "circle"]
 
 
 def _fill_method(fill_gaps: Any) -> str | None:
     if fill_gaps is False or fill_gaps is None:
         return None
     if fill_gaps is True:
-        return "geometric"
-    if fill_gaps in ("geometric", "paper"):
+        return "auto"
+    if fill_gaps in ("auto", "geometric", "paper", "circle"):
         return str(fill_gaps)
-    raise ValueError(f'fill_gaps must be False, True, "geometric" or "paper", got {fill_gaps!r}')
+    raise ValueError(f'fill_gaps must be False, True, "auto", "geometric", "paper" or "circle", got {fill_gaps!r}')
 
 
 def _as_points(xy: Any, what: str = "xy", dims: int = 2) -> npt.NDArray[np.float64]:
@@ -233,9 +233,10 @@ def measure_slice(
         fill_gaps: Close the gaps the detector could slip through with
             synthetic points on a fitted ellipse before measuring (the
             paper's amelioration, :func:`vdt.fill_gaps`): ``True`` or
-            ``"geometric"`` (a geometric least-squares ellipse, the more
-            accurate), ``"paper"`` (the paper's three-step fit), ``False``
-            (default). Gaps are found on the denoised points; what was done
+            ``"auto"`` (a geometric least-squares ellipse where at least half
+            the outline is recorded, else a circle), ``"geometric"``,
+            ``"paper"`` (the paper's three-step ellipse), ``"circle"``, or
+            ``False`` (default). Gaps are found on the denoised points; what was done
             is in ``gap_fill`` (with the slice's completeness class).
 
     Returns:
