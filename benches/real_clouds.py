@@ -85,11 +85,11 @@ THREADS = 2
 # Tape variants: (label, keywords of vdt.measure_slices).
 TAPE_AGREEMENT = [
     ("VDT comp", dict(noise="compensate", fill_gaps=False)),
-    ("VDT comp+geom", dict(noise="compensate", fill_gaps="geometric")),
+    ("VDT comp+fill", dict(noise="compensate", fill_gaps=True)),
     ("VDT paper", dict(noise="off", fill_gaps="paper")),
 ]
 TAPE_OCCLUSION = [
-    ("VDT comp+geom", dict(noise="compensate", fill_gaps="geometric")),
+    ("VDT comp+fill", dict(noise="compensate", fill_gaps=True)),
     ("VDT comp+paper", dict(noise="compensate", fill_gaps="paper")),
 ]
 SINGLE_TREES = [

@@ -9,6 +9,12 @@ mod tape;
 
 use pyo3::prelude::*;
 
+// Each slice allocates a few megabytes of rasters; the system allocator hands
+// those out as fresh mmaps, whose page faults serialise the threads of a
+// batch. mimalloc keeps and reuses the memory.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(tape::measure_slices, m)?)?;
