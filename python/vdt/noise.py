@@ -9,7 +9,8 @@ noise sigmas in diameter. Two steps, neither presupposing a shape:
    quadratic in the frame of its neighbours' principal axes (a moving
    least-squares fit); the point moves along the local normal onto the fit.
    The residuals give the noise, ``sigma`` (a robust standard deviation);
-   points farther than four sigmas from their fit are strays and stay put.
+   points farther than four sigmas from their fit are strays and go to the
+   denoised place of their nearest regular neighbour.
 2. **Compensate.** Denoising also flattens the bark's real ridges, on which a
    tape rides. So the denoised points get fresh noise of the estimated sigma
    along their normals, and the tape is run on both the raw and the
@@ -38,7 +39,7 @@ MAX_NEIGHBOURS = 160
 #: Smallest and largest fit window, as metres and as a fraction of the slice's extent.
 MIN_WINDOW = 0.008
 MAX_WINDOW_FRACTION = 0.25
-#: A point farther than this many sigmas from its local fit is left in place.
+#: A point farther than this many sigmas from its local fit is a stray.
 OUTLIER_SIGMAS = 4.0
 #: Points at which the first, rough noise estimate is taken.
 SIGMA_PROBES = 300
@@ -152,10 +153,15 @@ def fit_surface(xy: npt.ArrayLike) -> SurfaceFit:
     window = float(np.clip(WINDOW_SIGMAS * _robust_sigma(res), MIN_WINDOW, MAX_WINDOW_FRACTION * extent))
     proj, normal, res = _local_fit(xy, tree, _neighbours_for(window, n, extent), window)
     sigma = _robust_sigma(res)
-    # A point far off its neighbours' surface is a stray (a twig, a leaf, a
-    # mixed pixel), not noise; its fit is an extrapolation. It stays where it is.
+    # A point far off its own fit is a stray (a twig, a leaf, a mixed pixel),
+    # and its fit may be a wild extrapolation: it goes to the denoised
+    # position of its nearest point that is not a stray, onto the surface.
     stray = ~(np.linalg.norm(proj - xy, axis=1) <= OUTLIER_SIGMAS * max(sigma, 1e-9))
-    proj[stray] = xy[stray]
+    if stray.any() and not stray.all():
+        keep = np.flatnonzero(~stray)
+        _, j = cKDTree(xy[keep]).query(xy[stray])
+        proj[stray] = proj[keep[j]]
+        normal[stray] = normal[keep[j]]
     return SurfaceFit(proj, normal, res, float(sigma), window)
 
 
