@@ -63,7 +63,7 @@ def measure(slices: list, tape: str) -> pd.DataFrame:
     tapes = {
         "VDT as in the paper (raw points, paper's gap filling)": dict(noise="off", fill_gaps="paper"),
         "VDT (noise compensated, paper's gap filling)": dict(fill_gaps="paper"),
-        "VDT (noise compensated, geometric gap filling)": dict(fill_gaps="geometric"),
+        "VDT (noise compensated, gaps filled: vdt's default)": dict(fill_gaps=True),
         "VDT (noise compensated, no gap filling)": dict(),
     }
     for name, kw in tapes.items():
