@@ -51,3 +51,13 @@ def test_compensation_removes_the_noise_bias_of_the_tape(shape):
 def test_noise_mode_is_checked():
     with pytest.raises(ValueError, match="noise must be"):
         vdt.measure_slice(circle(0.1).sample(300), noise="median")
+
+
+def test_a_stray_point_is_not_flung_off_by_its_fit():
+    # A 160-degree arc and one stray point well inside it, as a twig would be.
+    xy = circle(0.06).sample(400, noise=0.0015, gaps=[(0.1, 3.3)], seed=7)
+    xy = np.vstack([xy, [[-0.02, -0.05]]])
+    fit = fit_surface(xy)
+    # Its own quadratic fit would extrapolate decimetres away; it goes onto the surface near it instead.
+    assert np.linalg.norm(fit.points[-1] - xy[-1]) < 0.06
+    assert np.abs(np.hypot(*fit.points[:-1].T) - 0.06).max() < 0.01

@@ -156,7 +156,9 @@ def fit_surface(xy: npt.ArrayLike) -> SurfaceFit:
     # A point far off its own fit is a stray (a twig, a leaf, a mixed pixel),
     # and its fit may be a wild extrapolation: it goes to the denoised
     # position of its nearest point that is not a stray, onto the surface.
-    stray = ~(np.linalg.norm(proj - xy, axis=1) <= OUTLIER_SIGMAS * max(sigma, 1e-9))
+    # (With no noise the fits still move points by rounding-sized amounts: a
+    # quarter of the window is the least that counts.)
+    stray = ~(np.linalg.norm(proj - xy, axis=1) <= max(OUTLIER_SIGMAS * sigma, 0.25 * window))
     if stray.any() and not stray.all():
         keep = np.flatnonzero(~stray)
         _, j = cKDTree(xy[keep]).query(xy[stray])
