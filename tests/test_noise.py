@@ -54,10 +54,10 @@ def test_noise_mode_is_checked():
 
 
 def test_a_stray_point_is_not_flung_off_by_its_fit():
-    # A 160-degree arc and one stray point well inside it, as a twig would be.
-    xy = circle(0.06).sample(400, noise=0.0015, gaps=[(0.1, 3.3)], seed=7)
-    xy = np.vstack([xy, [[-0.02, -0.05]]])
+    # The upper half of a branch and one stray point below it, as a twig would be.
+    xy = circle(0.0575).sample(840, noise=0.0017, gaps=[(np.pi + 0.25, 2 * np.pi)], seed=0)
+    xy = np.vstack([xy, [[0.0, -0.03]]])
     fit = fit_surface(xy)
-    # Its own quadratic fit would extrapolate decimetres away; it goes onto the surface near it instead.
-    assert np.linalg.norm(fit.points[-1] - xy[-1]) < 0.06
-    assert np.abs(np.hypot(*fit.points[:-1].T) - 0.06).max() < 0.01
+    # Its own quadratic fit extrapolates metres away (1.78 m here); it goes onto the surface near it instead.
+    assert np.linalg.norm(fit.points[-1] - xy[-1]) < 0.1
+    assert np.abs(np.hypot(*fit.points.T) - 0.0575).max() < 0.01
