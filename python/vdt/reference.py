@@ -189,37 +189,31 @@ def _check_spread(centred: FloatArray, what: str, shape: str) -> None:
         )
 
 
-def _slice_points(xy: Any) -> tuple[FloatArray, FloatArray]:
-    """Checked points, centred on their mean (float64), and the mean."""
-    p = _as_points(xy)
-    if len(p) < MIN_CIRCLE_POINTS:
-        raise ValueError(
-            f"the slice has {len(p)} point(s); a circle fit needs at least {MIN_CIRCLE_POINTS} points "
-            f"around the stem"
-        )
-    _check_finite(p, "xy")
-    _check_extent(p, "the slice")
+def _centred(points: Any, dims: int) -> tuple[FloatArray, FloatArray]:
+    """Checked points (a slice for dims 2, a section for dims 3), centred on
+    their mean in float64, and the mean."""
+    what, name, fit, least, why = (
+        ("the slice", "xy", "circle", MIN_CIRCLE_POINTS, "around the stem") if dims == 2
+        else ("the section", "xyz", "cylinder", MIN_CYLINDER_POINTS, "(5 parameters and one to spare)"))
+    p = _as_points(points, name, dims=dims)
+    if len(p) < least:
+        raise ValueError(f"{what} has {len(p)} point(s); a {fit} fit needs at least {least} points {why}")
+    _check_finite(p, name)
+    _check_extent(p, what)
     # Centre first: algebraic fits square the coordinates, and georeferenced
     # x**2 would swamp the millimetres that matter.
     mean = p.mean(axis=0)
     c = p - mean
-    _check_spread(c, "the slice", "circle")
+    _check_spread(c, what, fit)
     return c, mean
+
+
+def _slice_points(xy: Any) -> tuple[FloatArray, FloatArray]:
+    return _centred(xy, 2)
 
 
 def _section_points(xyz: Any) -> tuple[FloatArray, FloatArray]:
-    p = _as_points(xyz, "xyz", dims=3)
-    if len(p) < MIN_CYLINDER_POINTS:
-        raise ValueError(
-            f"the section has {len(p)} point(s); a cylinder fit needs at least {MIN_CYLINDER_POINTS} points "
-            f"(5 parameters and one to spare)"
-        )
-    _check_finite(p, "xyz")
-    _check_extent(p, "the section")
-    mean = p.mean(axis=0)
-    c = p - mean
-    _check_spread(c, "the section", "cylinder")
-    return c, mean
+    return _centred(xyz, 3)
 
 
 def _take_options(method: str, given: dict[str, Any], defaults: dict[str, Any], fn: str) -> dict[str, Any]:
