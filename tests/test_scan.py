@@ -130,7 +130,7 @@ def test_bad_scan_settings_raise_clear_errors():
 def test_a_corrupt_file_raises_an_error_naming_it(tmp_path):
     p = tmp_path / "broken.laz"
     p.write_bytes(b"this is not a laz file")
-    with pytest.raises(ValueError, match="broken.laz: not a readable LAS"):
+    with pytest.raises(ValueError, match="broken.laz: not a valid LAS/LAZ"):
         PointCloud.read_las(p)
 
 

@@ -17,6 +17,7 @@ from ._core import __version__
 from .amelioration import Completeness, Ellipse, FilledSlice, completeness, fill_gaps, fit_ellipse
 from .measurement import GapFill, NoiseInfo, Region, SliceMeasurement, TapeDiagnostics
 from .pointcloud import PointCloud
+from .reading import read
 from .reference import CIRCLE_METHODS, CYLINDER_METHODS, CircleFit, CylinderFit, fit_circle, fit_cylinder
 from .tape import default_params, measure_slice, measure_slices
 
@@ -43,4 +44,5 @@ __all__ = [
     "fit_cylinder",
     "measure_slice",
     "measure_slices",
+    "read",
 ]

@@ -21,7 +21,8 @@ from .export import atomic_path
 __all__ = ["PointCloud"]
 
 #: LAS fields that live in the point record itself; others become extra dimensions.
-_STANDARD = {"intensity": "intensity", "classification": "classification"}
+_STANDARD = {"intensity": "intensity", "classification": "classification", "return_number": "return_number",
+             "number_of_returns": "number_of_returns"}
 _SCALE = 1e-4
 
 
@@ -110,24 +111,13 @@ class PointCloud:
 
     @classmethod
     def read_las(cls, path: str | os.PathLike[str]) -> PointCloud:
-        """Reads a LAS or LAZ file: coordinates, classification, intensity and extra dimensions."""
-        import laspy
+        """Reads a LAS or LAZ file (see :func:`vdt.read`, which reads every supported format)."""
+        from .reading import read
 
         path = Path(path)
-        try:
-            las = laspy.read(path)
-        except FileNotFoundError:
-            raise
-        except Exception as e:  # laspy raises several types for damaged files
-            raise ValueError(f"{path}: not a readable LAS/LAZ file ({e})") from e
-        xyz = np.c_[np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)]
-        attrs: dict[str, npt.NDArray[Any]] = {
-            "classification": np.asarray(las.classification, dtype=np.uint8),
-            "intensity": np.asarray(las.intensity),
-        }
-        for name in las.point_format.extra_dimension_names:
-            attrs[name] = np.asarray(las[name])
-        return cls(xyz, attrs, {"source": str(path)})
+        if path.suffix.lower() not in (".las", ".laz"):
+            raise ValueError(f"{path}: read_las reads .las or .laz files; use vdt.read for other formats")
+        return read(path)
 
 
 def _las_type(values: npt.NDArray[Any]) -> type:
