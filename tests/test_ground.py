@@ -1,0 +1,209 @@
+"""Ground stage: noise removal, PMF ground classification, DTM and heights,
+checked against the simulator's labels and true terrain.
+
+The plots are scanned coarsely (8 mrad) and their stems meshed coarsely
+(48 vertices around instead of 384): the ground filter sees stems only as
+objects a few decimetres wide, so the fine bark mesh, built for diameter
+tests, would only cost time here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vdt import PointCloud
+from vdt import ground as G
+from vdt.synthetic import plot
+from vdt.synthetic.trees import MeshResolution
+
+GROUND, STEM = 2, 64
+COARSE = MeshResolution(stem_around=48, stem_step=0.1, stem_around_upper=24)
+#: Points and DTM checks stay this far (m) inside the ground's extent, where
+#: the outermost cells see few points at grazing angles.
+EDGE = 1.0
+
+_cache: dict[float, tuple] = {}
+
+
+def _scene(slope_deg: float):
+    if slope_deg not in _cache:
+        scene = plot("rubber-5y", seed=0, slope_deg=slope_deg, resolution=COARSE)
+        _cache[slope_deg] = (scene, scene.scan(resolution=8e-3).points)
+    return _cache[slope_deg]
+
+
+def _inside(scene, xy: np.ndarray, margin: float) -> np.ndarray:
+    x0, y0, x1, y1 = scene.extent
+    return (xy[:, 0] > x0 + margin) & (xy[:, 0] < x1 - margin) & (xy[:, 1] > y0 + margin) & (xy[:, 1] < y1 - margin)
+
+
+# -- known answers on simulated plots -------------------------------------
+
+
+@pytest.mark.parametrize("slope_deg", [2.0, 10.0])
+def test_pmf_matches_simulator_labels(slope_deg: float) -> None:
+    scene, pc = _scene(slope_deg)
+    found = G.classify_ground(pc)
+    true = pc["classification"] == GROUND
+    sel = _inside(scene, pc.xyz, EDGE)
+    tp = (found & true & sel).sum()
+    recall = tp / (true & sel).sum()
+    precision = tp / (found & sel).sum()
+    assert recall > 0.95 and precision > 0.95, (recall, precision)
+    # what the filter wrongly calls ground is at most the stems' lowest few centimetres
+    wrong = found & ~true
+    h_true = pc.xyz[wrong, 2] - scene.ground.height(pc.xyz[wrong, 0], pc.xyz[wrong, 1])
+    assert (h_true < G.classify_ground.__kwdefaults__["initial_distance"] + 0.05).all()
+
+
+@pytest.mark.parametrize("slope_deg", [2.0, 10.0])
+def test_dtm_matches_true_terrain(slope_deg: float) -> None:
+    scene, pc = _scene(slope_deg)
+    model = G.dtm(pc.subset(G.classify_ground(pc)))
+    x0, y0, x1, y1 = scene.extent
+    xx, yy = np.meshgrid(np.linspace(x0 + 2 * EDGE, x1 - 2 * EDGE, 150), np.linspace(y0 + 2 * EDGE, y1 - 2 * EDGE, 150))
+    err = model.height(xx, yy) - scene.ground.height(xx, yy)
+    assert err.shape == xx.shape
+    assert np.sqrt(np.mean(err**2)) < 0.05
+    assert abs(err.mean()) < 0.02
+
+
+def test_stem_bases_stand_at_height_zero() -> None:
+    scene, pc = _scene(10.0)
+    r = G.ground_stage(pc, use_existing=False)
+    assert r.params["source"] == "pmf"
+    assert len(r.height) == len(r.cloud) == len(r.ground)
+    cls, tid = r.cloud["classification"], r.cloud["tree_id"]
+    xyz = r.cloud.xyz
+    truth = xyz[:, 2] - scene.ground.height(xyz[:, 0], xyz[:, 1])
+    low = (cls == STEM) & (truth < 0.5)
+    assert np.abs(r.height[low] - truth[low]).max() < 0.03
+    for t in np.unique(tid[cls == STEM]):
+        base = r.height[(cls == STEM) & (tid == t)].min()
+        assert abs(base) < 0.05, (t, base)
+
+
+def test_ground_stage_reports_params_and_timings() -> None:
+    _, pc = _scene(2.0)
+    r = G.ground_stage(pc)
+    assert r.params["source"] == "existing"  # the simulator labels its ground
+    assert {"noise", "ground", "dtm", "height", "total"} <= r.timings.keys()
+    assert r.params["cell"] == 0.5 and r.params["dtm_cell"] == 0.25
+
+
+# -- noise -----------------------------------------------------------------
+
+
+def test_sor_removes_far_outliers_and_keeps_the_scan() -> None:
+    scene, pc = _scene(2.0)
+    rng = np.random.default_rng(1)
+    x0, y0, x1, y1 = scene.extent
+    top = pc.xyz[:, 2].max()
+    fake = np.c_[rng.uniform(x0, x1, 50), rng.uniform(y0, y1, 50), top + 5.0 + rng.uniform(0, 1, 50)]
+    cloud = PointCloud(np.r_[pc.xyz, fake], {"tag": np.r_[np.zeros(len(pc), int), np.ones(50, int)]})
+    kept, mask = G.remove_noise(cloud)
+    assert not mask[len(pc):].any()
+    assert mask[: len(pc)].mean() > 0.99
+    assert len(kept) == mask.sum() and (kept["tag"] == 0).all()
+
+
+def test_sor_chunking_gives_the_same_answer(monkeypatch: pytest.MonkeyPatch) -> None:
+    xyz = np.random.default_rng(2).normal(size=(5000, 3))
+    _, whole = G.remove_noise(PointCloud(xyz))
+    monkeypatch.setattr(G, "_CHUNK", 777)
+    _, chunked = G.remove_noise(PointCloud(xyz))
+    np.testing.assert_array_equal(whole, chunked)
+
+
+# -- DTM -------------------------------------------------------------------
+
+
+def _plane(n: int = 20000, hole: bool = False) -> np.ndarray:
+    rng = np.random.default_rng(3)
+    xy = rng.uniform(0, 10, (n, 2))
+    if hole:
+        xy = xy[np.hypot(xy[:, 0] - 5, xy[:, 1] - 5) > 1.5]
+    return np.c_[xy, 1.0 + 0.2 * xy[:, 0] - 0.1 * xy[:, 1]]
+
+
+def test_dtm_of_a_plane_with_a_hole() -> None:
+    model = G.dtm(_plane(hole=True), cell=0.25)
+    assert model.filled.any()
+    xx, yy = np.meshgrid(np.linspace(0.5, 9.5, 60), np.linspace(0.5, 9.5, 60))
+    # cell means sit at the points' centroid, not the centre: a few mm on this slope
+    np.testing.assert_allclose(model.height(xx, yy), 1.0 + 0.2 * xx - 0.1 * yy, atol=0.02)
+    assert model.height(5.0, 5.0).shape == ()
+
+
+def test_dtm_extrapolates_by_the_edge_cell() -> None:
+    model = G.dtm(_plane(), cell=0.5)
+    ny, nx = model.z.shape
+    assert model.height(-50.0, -50.0) == pytest.approx(model.z[0, 0])
+    assert model.height(500.0, 500.0) == pytest.approx(model.z[ny - 1, nx - 1])
+
+
+def test_dtm_min_statistic_is_below_mean() -> None:
+    pts = _plane()
+    pts[:, 2] += np.random.default_rng(4).normal(0, 0.01, len(pts))
+    low = G.dtm(pts).z - G.dtm(pts, statistic="min").z
+    assert (low > 0).mean() > 0.95  # the minimum is biased low by noise and in-cell slope
+
+
+# -- use_existing ----------------------------------------------------------
+
+
+def test_use_existing_honours_given_classes() -> None:
+    _, pc = _scene(2.0)
+    cls = np.zeros(len(pc), np.uint8)
+    # an arbitrary "file" labelling the PMF would never produce: ground only on x < 0
+    given = (pc["classification"] == GROUND) & (pc.xyz[:, 0] < 0)
+    cls[given] = GROUND
+    cloud = PointCloud(pc.xyz, {"classification": cls})
+    for mode in ("auto", True):
+        r = G.ground_stage(cloud, use_existing=mode, denoise=False)
+        np.testing.assert_array_equal(r.ground, given)
+        assert r.params["source"] == "existing"
+    r = G.ground_stage(cloud, use_existing=False, denoise=False)
+    assert r.params["source"] == "pmf" and r.ground[pc.xyz[:, 0] > 1].any()
+
+    few = np.zeros(len(pc), np.uint8)
+    few[np.flatnonzero(given)[: len(pc) // 200]] = GROUND  # 0.5 % of the points
+    r = G.ground_stage(PointCloud(pc.xyz, {"classification": few}), denoise=False)
+    assert r.params["source"] == "pmf"
+    r = G.ground_stage(PointCloud(pc.xyz, {"classification": few}), use_existing=True, denoise=False)
+    assert r.ground.sum() == len(pc) // 200
+
+
+# -- errors ----------------------------------------------------------------
+
+
+def test_bad_inputs_raise_clear_errors() -> None:
+    pts = _plane(500)
+    with pytest.raises(ValueError, match="empty"):
+        G.classify_ground(np.zeros((0, 3)))
+    with pytest.raises(ValueError, match="empty"):
+        G.remove_noise(PointCloud(np.zeros((0, 3))))
+    bad = pts.copy()
+    bad[7, 2] = np.nan
+    for f in (G.classify_ground, G.dtm):
+        with pytest.raises(ValueError, match="non-finite"):
+            f(bad)
+    with pytest.raises(ValueError, match="non-finite"):
+        G.remove_noise(PointCloud(bad))
+    with pytest.raises(ValueError, match="cells .*larger cell"):
+        G.classify_ground(pts, cell=1e-4, max_window=1e-3)
+    with pytest.raises(ValueError, match="cells .*larger cell"):
+        G.dtm(pts, cell=1e-4)
+    with pytest.raises(ValueError, match="no ground points.*use_existing=False or a larger max_window"):
+        G.dtm(np.zeros((0, 3)))
+    with pytest.raises(ValueError, match="no ground points.*use_existing=False"):
+        G.ground_stage(PointCloud(pts, {"classification": np.full(len(pts), 5, np.uint8)}), use_existing=True)
+    with pytest.raises(ValueError, match="max_window"):
+        G.classify_ground(pts, cell=0.5, max_window=1.0)
+    with pytest.raises(ValueError, match="cell must be a positive"):
+        G.classify_ground(pts, cell=0.0)
+    with pytest.raises(ValueError, match="k="):
+        G.remove_noise(PointCloud(pts[:5]), k=8)
+    with pytest.raises(ValueError, match="use_existing"):
+        G.ground_stage(PointCloud(pts), use_existing="yes")  # type: ignore[arg-type]
