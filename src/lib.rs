@@ -1,9 +1,10 @@
 //! `vdt._core`: the Python face of the `vdt` crate. Each file here mirrors a
-//! module of the core (`tape`, `measurement`, `geometry`, `scanning`, `errors`) and only converts.
+//! module of the core (`tape`, `measurement`, `noise`, `geometry`, `scanning`, `errors`) and only converts.
 
 mod errors;
 mod geometry;
 mod measurement;
+mod noise;
 mod scanning;
 mod tape;
 
@@ -20,6 +21,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(tape::measure_slices, m)?)?;
     m.add_function(wrap_pyfunction!(tape::default_params, m)?)?;
     m.add_function(wrap_pyfunction!(geometry::convex_hull, m)?)?;
+    m.add_function(wrap_pyfunction!(noise::fit_surfaces, m)?)?;
     m.add_function(wrap_pyfunction!(scanning::scan, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("MAX_EXTENT_M", vdt::slice::MAX_EXTENT_M)?;

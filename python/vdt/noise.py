@@ -29,23 +29,17 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy.spatial import cKDTree
 
-__all__ = ["SurfaceFit", "fit_surface", "renoise"]
+from . import _core
 
-#: Fewest and most neighbours in a local fit.
+__all__ = ["SurfaceFit", "fit_surface", "fit_surfaces", "renoise"]
+
+#: Settings of the fits, fixed in the core (``rust/src/noise.rs``): fewest
+#: neighbours of a fit, its window in noise sigmas, and the distance from its
+#: fit (in sigmas) beyond which a point is a stray.
 MIN_NEIGHBOURS = 12
-MAX_NEIGHBOURS = 160
-#: Smallest and largest fit window, as metres and as a fraction of the slice's extent.
-MIN_WINDOW = 0.008
-MAX_WINDOW_FRACTION = 0.25
-#: A point farther than this many sigmas from its local fit is a stray.
-OUTLIER_SIGMAS = 4.0
-#: Points at which the first, rough noise estimate is taken.
-SIGMA_PROBES = 300
-#: Width of the local fits in noise sigmas: wide enough to average the noise
-#: across the surface, narrow enough to follow its shape.
 WINDOW_SIGMAS = 6.0
+OUTLIER_SIGMAS = 4.0
 
 
 @dataclass(frozen=True)
@@ -72,67 +66,33 @@ class SurfaceFit:
         return cls(xy.copy(), np.zeros_like(xy), np.zeros(len(xy)), 0.0, 0.0)
 
 
-def _local_fit(xy: npt.NDArray[np.float64], tree: cKDTree, k: int, window: float):
-    # ``xy`` are the points to fit at, all of them points of ``tree``.
-    """Per point, a weighted quadratic fit of its ``k`` nearest neighbours in
-    the frame of their principal axes. Returns the projected points, the
-    unit normals of the fits there, and the residuals scaled to the noise's
-    own variance (a residual of a fit that includes its point is smaller
-    than the noise by a factor known from the fit's hat matrix)."""
-    _, idx = tree.query(xy, k=k)
-    nb = tree.data[idx]  # (n, k, 2); the point itself is its own nearest neighbour, column 0
-    c = nb.mean(axis=1)
-    q = nb - c[:, None, :]
-    cov = np.einsum("nki,nkj->nij", q, q)
-    _, vecs = np.linalg.eigh(cov)
-    t, nrm = vecs[:, :, 1], vecs[:, :, 0]
-    xs = np.einsum("nki,ni->nk", q, t)
-    ys = np.einsum("nki,ni->nk", q, nrm)
-    w = np.exp(-0.5 * (xs / (window / 2)) ** 2)
-    a = np.stack([np.ones_like(xs), xs, xs * xs], axis=-1)  # (n, k, 3)
-    wa = a * w[..., None]
-    ata_inv = np.linalg.inv(np.matmul(wa.transpose(0, 2, 1), a) + 1e-18 * np.eye(3))
-    # Hat-matrix row of the point: var(residual) = sigma^2 * sum_j (delta_0j - H_0j)^2.
-    h = np.matmul(np.matmul(a[:, :1, :], ata_inv), wa.transpose(0, 2, 1))[:, 0, :]  # (n, k)
-    coef = np.matmul(ata_inv, np.matmul(wa.transpose(0, 2, 1), ys[..., None]))[..., 0]
-    xi, yi = xs[:, 0], ys[:, 0]
-    yf = coef[:, 0] + coef[:, 1] * xi + coef[:, 2] * xi * xi
-    h[:, 0] -= 1.0
-    shrink = np.sqrt(np.maximum(np.einsum("nk,nk->n", h, h), 1e-12))
-    # The normal of the fitted curve at the point, not of the chord.
-    slope = coef[:, 1] + 2 * coef[:, 2] * xi
-    normal = nrm - slope[:, None] * t
-    normal /= np.linalg.norm(normal, axis=1)[:, None]
-    proj = c + t * xi[:, None] + nrm * yf[:, None]
-    return proj, normal, (yi - yf) / shrink
-
-
-def _robust_sigma(r: npt.NDArray[np.float64]) -> float:
-    """Standard deviation of the residuals within 3 robust sigmas (MAD) of
-    their median, rescaled for the clipping: as robust to stray points as the
-    MAD, and nearly as efficient as the plain standard deviation."""
-    med = np.median(r)
-    mad = 1.4826 * np.median(np.abs(r - med))
-    if mad == 0.0:
-        return 0.0
-    kept = r[np.abs(r - med) < 3.0 * mad]
-    # A Gaussian cut at +-3 sigma keeps 97.3 % of its variance.
-    return float(np.std(kept) / np.sqrt(0.97334))
-
-
-def _neighbours_for(window: float, n: int, extent: float) -> int:
-    # Points within +-window/2 of the surface along an outline of about pi * extent.
-    k = int(np.ceil(n * 1.5 * window / (np.pi * extent)))
-    return int(np.clip(k, MIN_NEIGHBOURS, min(MAX_NEIGHBOURS, n)))
+def fit_surfaces(slices: list[npt.NDArray[np.float64]], *, threads: int = 0) -> list[SurfaceFit]:
+    """:func:`fit_surface` of many slices (``(n_k, 2)`` float64, finite,
+    metres), in parallel in the core on ``threads`` threads (0 = all cores)."""
+    if not slices:
+        return []
+    pts = [np.ascontiguousarray(p, dtype=np.float64).reshape(-1, 2) for p in slices]
+    offsets = np.zeros(len(pts) + 1, dtype=np.int64)
+    np.cumsum([len(p) for p in pts], out=offsets[1:])
+    flat = np.ascontiguousarray(np.concatenate(pts)) if len(pts) > 1 else pts[0]
+    raw = _core.fit_surfaces(flat, offsets, threads=threads)
+    return [SurfaceFit(r["points"], r["normals"], r["residuals"], float(r["sigma"]), float(r["window"])) for r in raw]
 
 
 def fit_surface(xy: npt.ArrayLike) -> SurfaceFit:
     """Fits the slice's surface locally and estimates its noise.
 
-    The window is set from the data: a first pass with a wide window gives a
-    rough sigma; the second uses six sigmas (at least ``MIN_WINDOW``, at most
-    ``MAX_WINDOW_FRACTION`` of the slice's extent), wide enough to average the
-    noise across the surface, narrow enough to follow its shape.
+    Around each point its nearest neighbours (as many as lie within the
+    window along the outline) are fitted by a weighted quadratic in the
+    frame of their principal axes; the point moves onto the fit along the
+    local normal. The window is set from the data: a first pass with a wide
+    window on a subset of points gives a rough sigma; the second uses six
+    sigmas (at least 8 mm, at most a quarter of the slice's extent), wide
+    enough to average the noise across the surface, narrow enough to follow
+    its shape. Residuals are scaled by the fits' hat matrix, so their clipped
+    standard deviation is an unbiased noise estimate. Points farther than
+    four sigmas from their fit go to the place of their nearest regular
+    neighbour. Computed in the Rust core.
 
     Example:
         >>> from vdt.synthetic import circle
@@ -141,30 +101,9 @@ def fit_surface(xy: npt.ArrayLike) -> SurfaceFit:
         0.004
     """
     xy = np.ascontiguousarray(xy, dtype=np.float64)
-    n = len(xy)
-    if n < MIN_NEIGHBOURS:
+    if len(xy) < MIN_NEIGHBOURS:
         return SurfaceFit.unchanged(xy)
-    tree = cKDTree(xy)
-    extent = float(np.ptp(xy, axis=0).max())
-    # First pass, wide window, for a rough sigma only: a spread-out subset of the points is enough.
-    probe = xy[:: max(1, n // SIGMA_PROBES)]
-    window = max(extent / 8, MIN_WINDOW)
-    _, _, res = _local_fit(probe, tree, _neighbours_for(window, n, extent), window)
-    window = float(np.clip(WINDOW_SIGMAS * _robust_sigma(res), MIN_WINDOW, MAX_WINDOW_FRACTION * extent))
-    proj, normal, res = _local_fit(xy, tree, _neighbours_for(window, n, extent), window)
-    sigma = _robust_sigma(res)
-    # A point far off its own fit is a stray (a twig, a leaf, a mixed pixel),
-    # and its fit may be a wild extrapolation: it goes to the denoised
-    # position of its nearest point that is not a stray, onto the surface.
-    # (With no noise the fits still move points by rounding-sized amounts: a
-    # quarter of the window is the least that counts.)
-    stray = ~(np.linalg.norm(proj - xy, axis=1) <= max(OUTLIER_SIGMAS * sigma, 0.25 * window))
-    if stray.any() and not stray.all():
-        keep = np.flatnonzero(~stray)
-        _, j = cKDTree(xy[keep]).query(xy[stray])
-        proj[stray] = proj[keep[j]]
-        normal[stray] = normal[keep[j]]
-    return SurfaceFit(proj, normal, res, float(sigma), window)
+    return fit_surfaces([xy], threads=1)[0]
 
 
 def renoise(fit: SurfaceFit, seed: int = 0) -> npt.NDArray[np.float64]:

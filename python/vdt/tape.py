@@ -22,13 +22,16 @@ import numpy.typing as npt
 from . import _core
 from . import amelioration
 from .measurement import GapFill, NoiseInfo, SliceMeasurement
-from .noise import SurfaceFit, fit_surface, renoise
+from .noise import MIN_NEIGHBOURS, SurfaceFit, fit_surfaces, renoise
 
 __all__ = ["measure_slice", "measure_slices", "default_params"]
 
 Method = Literal["walk", "limit"]
 Noise = Literal["compensate", "denoise", "off"]
 FillMethod = Literal["auto", "geometric", "paper", "circle"]
+
+#: Re-noised versions of a slice measured for the noise compensation (in antithetic pairs).
+RENOISE_DRAWS = 4
 
 
 def _fill_method(fill_gaps: Any) -> str | None:
@@ -124,10 +127,11 @@ def _measure_chunk(good: list[npt.NDArray[np.float64]], *, noise: str, fill_meth
         return [r if isinstance(r, BaseException) else SliceMeasurement._from_raw(r, p) for r, p in zip(raw, good)]
     # Slices the core will reject (NaN, too few points) go to it untouched, for its message.
     usable = [len(p) >= 3 and np.isfinite(p).all() for p in good]
-    if noise == "off":
-        fits = [SurfaceFit.unchanged(p) for p in good]
-    else:
-        fits = [fit_surface(p) if ok else SurfaceFit.unchanged(p) for p, ok in zip(good, usable)]
+    fits = [SurfaceFit.unchanged(p) for p in good]
+    if noise != "off":
+        fit_at = [k for k, ok in enumerate(usable) if ok and len(good[k]) >= MIN_NEIGHBOURS]
+        for k, f in zip(fit_at, fit_surfaces([good[k] for k in fit_at], threads=threads)):
+            fits[k] = f
     shared = _shared_settings(good, opts)
     main_opts = {**opts, **shared}
     # Gaps are found and bridged on the denoised points, where the ellipse fit is not thrown by noise.
@@ -138,27 +142,40 @@ def _measure_chunk(good: list[npt.NDArray[np.float64]], *, noise: str, fill_meth
         info = (lambda f: None) if noise == "off" else (lambda f: _noise_info(f, "denoise"))
         return [r if isinstance(r, BaseException) else SliceMeasurement._from_raw(r, p, noise=info(f), gap_fill=g)
                 for r, p, f, g in zip(measured, good, fits, fills)]
-    # The correction's two runs use the exact limit: quick, and free of walk scatter.
-    ref_opts = {**opts, **{k: np.r_[v, v] for k, v in shared.items()}, "method": "limit", "keep_footprint": False}
-    refs = _run_core([_with(p, g) for p, g in zip(good, fills)]
-                     + [_with(renoise(f, opts["seed"]), g) for f, g in zip(fits, fills)], threads, **ref_opts)
+    # The correction's runs use the exact limit: quick, and free of walk
+    # scatter. The re-noised slice is drawn RENOISE_DRAWS times in antithetic
+    # pairs (noise e and -e), so one unlucky draw does not move the answer.
     n = len(good)
+    versions = [_with(p, g) for p, g in zip(good, fills)]
+    for d in range(RENOISE_DRAWS // 2):
+        for f, g in zip(fits, fills):
+            # (No fit, no noise: a slice the core will reject keeps its points as they are.)
+            e = renoise(f, opts["seed"] + d) - f.points if f.sigma > 0 else np.zeros_like(f.points)
+            versions += [_with(f.points + e, g), _with(f.points - e, g)]
+    draws = 2 * (RENOISE_DRAWS // 2)
+    # Per-slice settings in the same layout: the slices, then each slice twice per draw pair.
+    ref_opts = {**opts, **{k: np.r_[v, np.tile(np.repeat(v, 2), draws // 2)] for k, v in shared.items()},
+                "method": "limit", "keep_footprint": False}
+    refs = _run_core(versions, threads, **ref_opts)
     out: list[Any] = []
     for k, (r, p, f, g) in enumerate(zip(measured, good, fits, fills)):
         if isinstance(r, BaseException):
             out.append(r)
             continue
-        out.append(SliceMeasurement._from_raw(r, p, noise=_noise_info(f, "compensate", refs[k], refs[n + k]),
+        # versions: raw slices, then per draw pair d: (+e, -e) for every slice in turn
+        renoised = [refs[n + 2 * (d * n + k) + s] for d in range(draws // 2) for s in (0, 1)]
+        out.append(SliceMeasurement._from_raw(r, p, noise=_noise_info(f, "compensate", refs[k], renoised),
                                               gap_fill=g))
     return out
 
 
-def _noise_info(fit: SurfaceFit, mode: str, raw: Any = None, renoised: Any = None) -> NoiseInfo:
+def _noise_info(fit: SurfaceFit, mode: str, raw: Any = None, renoised: list[Any] | None = None) -> NoiseInfo:
     correction = None
-    if raw is not None and not isinstance(raw, BaseException) and not isinstance(renoised, BaseException) \
-            and raw["closed"] and renoised["closed"]:
-        a, b = raw["regions"][0], renoised["regions"][0]
-        correction = {k: a[k] - b[k] for k in ("area", "perimeter", "hull_perimeter")}
+    ok = lambda r: not isinstance(r, BaseException) and r["closed"]  # noqa: E731
+    if raw is not None and ok(raw) and renoised and all(ok(b) for b in renoised):
+        a = raw["regions"][0]
+        correction = {k: a[k] - float(np.mean([b["regions"][0][k] for b in renoised]))
+                      for k in ("area", "perimeter", "hull_perimeter")}
     return NoiseInfo(mode=mode, sigma=fit.sigma, window=fit.window, correction=correction)
 
 

@@ -30,6 +30,7 @@ pub mod batch;
 pub mod error;
 pub mod geometry;
 pub mod measurement;
+pub mod noise;
 pub mod scanning;
 pub mod slice;
 pub mod tape;
