@@ -14,13 +14,14 @@ noise sigmas in diameter. Two steps, neither presupposing a shape:
 2. **Compensate.** Denoising also flattens the bark's real ridges, on which a
    tape rides. So the denoised points get fresh noise of the estimated sigma
    along their normals, and the tape is run on both the raw and the
-   re-noised points: their difference is what the raw points have beyond
+   re-noised points (four draws in antithetic pairs, so one unlucky draw
+   does not move the answer): their difference is what the raw points have beyond
    noise alone (the ridges), and it is added back to the denoised
    measurement. With no noise the re-noised points equal the denoised ones
    and the result is the raw measurement; with pure noise on a smooth stem
    the difference vanishes and the result is the denoised measurement.
 
-All lengths are metres.
+The fits run in the Rust core (``rust/src/noise.rs``). All lengths are metres.
 """
 
 from __future__ import annotations
