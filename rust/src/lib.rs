@@ -2,7 +2,8 @@
 //!
 //! Measures cross-sections of stems and branches from laser-scan points the
 //! way a diameter tape does, by physics rather than by fitting a shape
-//! (Wang et al., the paper this crate implements). Every point of a slice
+//! (the virtual diameter tape of the paper this crate implements, on partial
+//! computational virtual measurement of trees). Every point of a slice
 //! becomes a small solid disc in a 2D rapier2d world; a detector disc,
 //! released outside, flies straight and bounces off at random; the region it
 //! never touches is the cross-section, whatever its shape.
