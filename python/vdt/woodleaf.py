@@ -1,0 +1,307 @@
+"""Wood and leaf separation (issue 5, stage 4): which points of a tree scan
+are stems and branches, which are leaves, from the shape of each point's
+neighbourhood.
+
+Method, in three steps:
+
+1. **Geometric features.** The cloud is thinned to one support point per
+   voxel of ``radius / 4`` (the centroid of the voxel's points), so that the
+   neighbourhood of every point holds a bounded number of roughly evenly
+   spaced samples whatever the scanner's density (a stem a metre from the
+   scanner is sampled a hundred times denser than one ten metres away).
+   For each support point the covariance of its support neighbours gives
+   eigenvalues ``l1 >= l2 >= l3`` and
+
+   - linearity ``(l1 - l2) / l1`` (stems and branches: high),
+   - planarity ``(l2 - l3) / l1`` (a stem's surface patch: moderate),
+   - scattering ``l3 / l1`` (leaf clusters: high),
+   - verticality ``|e1_z|``, the vertical component of the main direction
+     (stems: near 1).
+
+   They are computed at two scales, ``radius`` and ``2 * radius``: a single
+   leaf is flat at a few centimetres but a cluster of leaves is scattered
+   at twenty, while a stem stays linear or cylinder-like at both.
+   Every point takes the features of its voxel.
+
+2. **Score.** A logistic rule ``score = 1 / (1 + exp(-(b + w . f)))`` on
+   those features (and, if given, the intensity), with the weights in
+   :data:`WEIGHTS`. They were calibrated once by logistic regression on a
+   *different* simulated plot (``plot("rubber-10y", seed=5, n_trees=3)``,
+   scanned at 6 mrad) than the one the tests check (``rubber-5y``, seed 1),
+   and rounded; they are not refitted at run time.
+
+3. **Cleanup.** Each support point's label is replaced by the majority of
+   the labels of its support neighbours within ``radius`` (twice), which
+   flips isolated mislabels: a lone "leaf" voxel on a stem, a lone "wood"
+   voxel in the crown.
+
+All lengths are metres.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from scipy.spatial import cKDTree
+
+from .pointcloud import PointCloud
+
+__all__ = ["WoodLeaf", "separate_wood", "geometric_features", "WEIGHTS", "FEATURES"]
+
+#: Feature names, in the order of :data:`WEIGHTS`; ``_2`` is the ``2 * radius`` scale.
+FEATURES = (
+    "linearity", "planarity", "scattering", "verticality",
+    "linearity_2", "planarity_2", "scattering_2", "verticality_2",
+)
+
+#: Logistic weights (intercept first, then one per :data:`FEATURES`),
+#: calibrated on rubber-10y seed 5 (see the module docstring).
+WEIGHTS: dict[str, float] = {
+    "intercept": -3.59,
+    # fine scale: a stem's 10 cm patch is a curved surface (planar, vertical);
+    # leaves along a twig look linear here, so linearity counts against wood
+    "linearity": -1.94, "planarity": 2.24, "scattering": -0.30, "verticality": 2.73,
+    # coarse scale: leaf clusters become scattered, stems and branches do not
+    "linearity_2": 2.76, "planarity_2": 2.92, "scattering_2": -5.67, "verticality_2": 1.94,
+}
+
+#: Weight of the intensity term ``(I - median) / IQR`` of the cloud's
+#: intensities, fitted with the same scene as :data:`WEIGHTS` (jointly with
+#: them). It comes out small: in the simulator the 0.45 vs 0.55 reflectance
+#: of leaves and bark is swamped by the incidence-angle and range falloff.
+INTENSITY_WEIGHT = 0.0
+
+#: At most this many support neighbours per neighbourhood: a ball of
+#: ``radius`` on a surface holds about 50 support points at ``radius / 4``
+#: spacing, so the cap only bites in dense clutter.
+_K_CAP = 96
+#: Query points per chunk: bounds memory to ~chunk * k * 3 * 8 bytes.
+_CHUNK = 50_000
+
+
+@dataclass(frozen=True)
+class WoodLeaf:
+    """The result of :func:`separate_wood`.
+
+    Attributes:
+        wood: Boolean mask, ``True`` for wood (stem and branch) points.
+        score: Per-point wood score in ``[0, 1]`` (before the cleanup; the
+            mask is ``score >= threshold`` after majority smoothing).
+        features: Per-point arrays ``linearity``, ``planarity``,
+            ``scattering``, ``verticality`` (at ``radius``) and the same with
+            suffix ``_2`` (at ``2 * radius``); dimensionless, in ``[0, 1]``.
+        params: The settings used and timings (s).
+    """
+
+    wood: npt.NDArray[np.bool_]
+    score: npt.NDArray[np.float64]
+    features: dict[str, npt.NDArray[np.float64]]
+    params: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def leaf(self) -> npt.NDArray[np.bool_]:
+        """Boolean mask of leaf points (the complement of :attr:`wood`)."""
+        return ~self.wood
+
+
+def _as_xyz(cloud_or_xyz: PointCloud | npt.ArrayLike) -> npt.NDArray[np.float64]:
+    xyz = cloud_or_xyz.xyz if isinstance(cloud_or_xyz, PointCloud) else np.asarray(cloud_or_xyz, dtype=np.float64)
+    if xyz.ndim != 2 or xyz.shape[1] != 3:
+        raise ValueError(f"points must have shape (n, 3) in metres, got {xyz.shape}")
+    if len(xyz) == 0:
+        raise ValueError("no points to separate")
+    if not np.isfinite(xyz).all():
+        raise ValueError(f"points contain {int((~np.isfinite(xyz)).any(axis=1).sum())} rows with NaN or inf")
+    return np.ascontiguousarray(xyz)
+
+
+def _voxelise(xyz: npt.NDArray[np.float64], size: float) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """Centroids of the occupied voxels and each point's voxel index."""
+    cell = np.floor((xyz - xyz.min(axis=0)) / size).astype(np.int64)
+    # one integer key per cell; sorted unique keeps the result deterministic
+    dims = cell.max(axis=0) + 1
+    key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
+    _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+    inverse = inverse.ravel()
+    centroid = np.stack([np.bincount(inverse, xyz[:, j], len(counts)) for j in range(3)], axis=1) / counts[:, None]
+    return centroid, inverse
+
+
+def _eigen_features(support: npt.NDArray[np.float64], tree: cKDTree, radius: float,
+                    k: int = _K_CAP) -> dict[str, npt.NDArray[np.float64]]:
+    """Covariance eigen-features of every support point's ``k`` nearest
+    support neighbours within ``radius`` (``inf`` for plain kNN)."""
+    n = len(support)
+    out = {name: np.empty(n) for name in ("linearity", "planarity", "scattering", "verticality")}
+    # a padding row: missing neighbours (index n) point at NaN and drop out of the sums
+    padded = np.vstack([support, np.full((1, 3), np.nan)])
+    k = min(k, n)
+    for a in range(0, n, _CHUNK):
+        b = min(a + _CHUNK, n)
+        _, idx = tree.query(support[a:b], k=k, distance_upper_bound=radius)
+        idx = np.atleast_2d(idx.reshape(b - a, -1))
+        p = padded[idx]                                     # (m, k, 3)
+        valid = ~np.isnan(p[..., 0])
+        cnt = valid.sum(axis=1)
+        p = np.where(valid[..., None], p, 0.0)
+        mean = p.sum(axis=1) / cnt[:, None]
+        d = np.where(valid[..., None], p - mean[:, None, :], 0.0)
+        cov = np.einsum("mki,mkj->mij", d, d) / cnt[:, None, None]
+        w, v = np.linalg.eigh(cov)                          # ascending
+        l1, l2, l3 = w[:, 2], w[:, 1], np.clip(w[:, 0], 0.0, None)
+        # a neighbourhood of fewer than 3 points has no shape: call it scattered
+        ok = (cnt >= 3) & (l1 > 0)
+        safe = np.where(ok, l1, 1.0)
+        out["linearity"][a:b] = np.where(ok, (l1 - l2) / safe, 0.0)
+        out["planarity"][a:b] = np.where(ok, (l2 - l3) / safe, 0.0)
+        out["scattering"][a:b] = np.where(ok, l3 / safe, 1.0)
+        out["verticality"][a:b] = np.where(ok, np.abs(v[:, 2, 2]), 0.0)
+    return out
+
+
+def geometric_features(
+    cloud_or_xyz: PointCloud | npt.ArrayLike, *, radius: float = 0.1
+) -> tuple[dict[str, npt.NDArray[np.float64]], npt.NDArray[np.int64], npt.NDArray[np.float64], cKDTree]:
+    """Per-voxel features at ``radius`` and ``2 * radius`` (metres).
+
+    Returns:
+        ``(features, inverse, support, tree)``: the features of each support
+        point (voxel centroid, voxel size ``radius / 4``), each input point's
+        support index, the support points and their KD-tree.
+    """
+    if not (np.isfinite(radius) and radius > 0):
+        raise ValueError(f"radius must be a positive length in metres, got {radius}")
+    xyz = _as_xyz(cloud_or_xyz)
+    support, inverse = _voxelise(xyz, radius / 4)
+    tree = cKDTree(support)
+    f = _eigen_features(support, tree, radius)
+    f2 = _eigen_features(support, tree, 2 * radius)
+    f.update({f"{name}_2": v for name, v in f2.items()})
+    return f, inverse, support, tree
+
+
+def _logistic(features: dict[str, npt.NDArray[np.float64]], extra: npt.NDArray[np.float64] | None) -> npt.NDArray[np.float64]:
+    z = np.full(len(features[FEATURES[0]]), WEIGHTS["intercept"])
+    for name in FEATURES:
+        z += WEIGHTS[name] * features[name]
+    if extra is not None:
+        z += extra
+    return 1.0 / (1.0 + np.exp(-z))
+
+
+def _intensity_term(intensity: Any, cloud_or_xyz: Any, n: int) -> npt.NDArray[np.float64] | None:
+    if intensity is None:
+        return None
+    if isinstance(intensity, str):
+        if not isinstance(cloud_or_xyz, PointCloud) or intensity not in cloud_or_xyz.attributes:
+            raise ValueError(f"intensity {intensity!r} names no attribute of the cloud")
+        intensity = cloud_or_xyz[intensity]
+    i = np.asarray(intensity, dtype=np.float64).ravel()
+    if len(i) != n:
+        raise ValueError(f"intensity has {len(i)} values for {n} points")
+    if not np.isfinite(i).all():
+        raise ValueError("intensity contains NaN or inf")
+    # robust standardisation: raw units differ between scanners and files
+    q25, q50, q75 = np.percentile(i, [25, 50, 75])
+    return INTENSITY_WEIGHT * (i - q50) / max(q75 - q25, 1e-12)
+
+
+def _majority(labels: npt.NDArray[np.bool_], support: npt.NDArray[np.float64], tree: cKDTree,
+              radius: float, iterations: int) -> npt.NDArray[np.bool_]:
+    """Majority vote of each support point's neighbours within ``radius``."""
+    n = len(support)
+    k = min(_K_CAP, n)
+    idx_all = []
+    for a in range(0, n, _CHUNK):
+        _, idx = tree.query(support[a:a + _CHUNK], k=k, distance_upper_bound=radius)
+        idx_all.append(np.atleast_2d(idx.reshape(len(support[a:a + _CHUNK]), -1)).astype(np.int32))
+    idx = np.concatenate(idx_all)
+    valid = idx < n
+    lab = labels.copy()
+    for _ in range(iterations):
+        padded = np.append(lab, False)
+        votes = padded[idx].sum(axis=1)
+        # ties keep the point's own label
+        frac = votes / valid.sum(axis=1)
+        lab = np.where(frac > 0.5, True, np.where(frac < 0.5, False, lab))
+    return lab
+
+
+def separate_wood(
+    cloud_or_xyz: PointCloud | npt.ArrayLike,
+    *,
+    radius: float = 0.1,
+    k: int | None = None,
+    intensity: npt.ArrayLike | str | None = None,
+    threshold: float | None = None,
+    smoothing: int = 2,
+) -> WoodLeaf:
+    """Separates wood (stems, branches) from leaves in a tree point cloud.
+
+    Args:
+        cloud_or_xyz: A :class:`~vdt.PointCloud` or an ``(n, 3)`` array (m);
+            trees only (remove ground and understory first).
+        radius: Neighbourhood radius (m) of the fine scale; the coarse scale
+            is ``2 * radius`` and the voxel thinning ``radius / 4``.
+        k: If given, neighbourhoods are the ``k`` nearest support points
+            (no radius bound) at the fine scale and ``2 k`` at the coarse one,
+            instead of balls.
+        intensity: Per-point intensities (any unit), or the name of the
+            cloud's attribute holding them, for an extra score term (bark
+            reflects a little more than leaves); ``None`` to use geometry only.
+        threshold: Score at or above which a point is wood (default 0.5).
+        smoothing: Rounds of neighbour majority vote (0 for none).
+
+    Returns:
+        A :class:`WoodLeaf`.
+
+    Raises:
+        ValueError: empty input, a wrong shape, NaN or inf coordinates or
+            intensities, a non-positive radius or k, a threshold outside [0, 1].
+    """
+    t0 = time.perf_counter()
+    threshold = 0.5 if threshold is None else float(threshold)
+    if not 0.0 <= threshold <= 1.0:
+        raise ValueError(f"threshold must be in [0, 1], got {threshold}")
+    if k is not None and (int(k) != k or k < 3):
+        raise ValueError(f"k must be an integer of at least 3, got {k}")
+    if smoothing < 0:
+        raise ValueError(f"smoothing must be >= 0 rounds, got {smoothing}")
+    xyz = _as_xyz(cloud_or_xyz)
+    extra = _intensity_term(intensity, cloud_or_xyz, len(xyz))
+    if not (np.isfinite(radius) and radius > 0):
+        raise ValueError(f"radius must be a positive length in metres, got {radius}")
+
+    support, inverse = _voxelise(xyz, radius / 4)
+    tree = cKDTree(support)
+    t1 = time.perf_counter()
+    if k is None:
+        fs = _eigen_features(support, tree, radius)
+        fs2 = _eigen_features(support, tree, 2 * radius)
+    else:
+        fs = _eigen_features(support, tree, np.inf, int(k))
+        fs2 = _eigen_features(support, tree, np.inf, 2 * int(k))
+    fs.update({f"{name}_2": v for name, v in fs2.items()})
+    t2 = time.perf_counter()
+
+    features = {name: fs[name][inverse] for name in FEATURES}
+    score = _logistic(features, extra)
+    # vote on voxels, not points: a voxel's points share one neighbourhood,
+    # and the voxel's label is the majority of its points' scores
+    wood_frac = np.bincount(inverse, score >= threshold, len(support)) / np.bincount(inverse, minlength=len(support))
+    lab = wood_frac >= 0.5
+    if smoothing:
+        lab = _majority(lab, support, tree, radius, smoothing)
+    wood = lab[inverse]
+    t3 = time.perf_counter()
+    params = {
+        "radius": radius, "k": k, "threshold": threshold, "smoothing": smoothing,
+        "voxel": radius / 4, "n_support": len(support), "intensity": intensity is not None,
+        "weights": dict(WEIGHTS), "intensity_weight": INTENSITY_WEIGHT if intensity is not None else None,
+        "timings": {"voxels": t1 - t0, "features": t2 - t1, "score_and_cleanup": t3 - t2, "total": t3 - t0},
+    }
+    return WoodLeaf(wood=wood, score=score, features=features, params=params)
