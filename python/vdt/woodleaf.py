@@ -251,8 +251,11 @@ def separate_wood(
             (no radius bound) at the fine scale and ``2 k`` at the coarse one,
             instead of balls.
         intensity: Per-point intensities (any unit), or the name of the
-            cloud's attribute holding them, for an extra score term (bark
-            reflects a little more than leaves); ``None`` to use geometry only.
+            cloud's attribute holding them, for an extra score term weighted
+            by :data:`INTENSITY_WEIGHT`. That weight, fitted on simulated
+            scans, is 0: there the reflectance contrast of bark and leaves is
+            lost under incidence and range effects, so today intensity does
+            not change the answer; set the weight for calibrated real data.
         threshold: Score at or above which a point is wood (default 0.5).
         smoothing: Rounds of neighbour majority vote (0 for none).
 
