@@ -1,0 +1,386 @@
+"""Slicing: the stem axis of one tree and cross-section slices along it
+(issue 5, stages 5 and 6).
+
+:func:`stem_axis` follows the stem's wood points up as a smooth 3D curve,
+:func:`cut_slices` cuts slabs perpendicular to that curve and projects them
+on their planes (so a leaning stem gives circles, not ellipses), and
+:func:`components` splits a slice into connected pieces (stem and branch
+cuts). All lengths are metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+from numpy.polynomial import Polynomial
+
+__all__ = ["StemAxis", "Slice", "stem_axis", "cut_slices", "components"]
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Height step (m) of the table that maps arc length to height: the axis is
+#: smooth, so linear interpolation on 5 mm is far below a millimetre off.
+_TABLE_STEP = 0.005
+
+
+def _xyz_height(xyz: npt.ArrayLike, height: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
+    p = np.asarray(xyz, dtype=float)
+    h = np.asarray(height, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"xyz must have shape (n, 3), got {p.shape}")
+    if h.ndim != 1:
+        raise ValueError(f"height must have shape (n,), got {h.shape}")
+    if len(h) != len(p):
+        raise ValueError(f"xyz has {len(p)} points but height has {len(h)} values")
+    if len(p) == 0:
+        raise ValueError("no points given")
+    if not (np.isfinite(p).all() and np.isfinite(h).all()):
+        raise ValueError("xyz and height must be finite (no NaN or inf)")
+    return p, h
+
+
+def _positive(**values: float) -> None:
+    for name, v in values.items():
+        if not np.isfinite(v) or v <= 0:
+            raise ValueError(f"{name} must be a positive number of metres, got {v}")
+
+
+@dataclass(frozen=True, eq=False)
+class StemAxis:
+    """A smooth stem axis ``x(h), y(h), z = base_z + h``, parametrised by arc length.
+
+    ``h`` is the height of the axis above the ground at the stem base
+    (``base_z``, the ground plane under the axis at ``h = 0``); the arc
+    length ``s`` runs along the curve from that base point, so ``s >= h``
+    with equality for a vertical stem (a stem leaning 10 degrees has
+    ``s ~ h / cos(10 deg)``, 1.5 % more). This is the simulator's
+    convention too: its stems' ``s`` is arc length from the ground point.
+
+    Attributes:
+        x, y: Polynomials of ``h`` (m) giving the axis' horizontal position (m).
+        base_z: z of the base point (m).
+        h_max: Height (m) of the highest level fitted; beyond it and below 0
+            the polynomials are extrapolated.
+        levels: ``(m, 4)`` the fitted level centres ``(x, y, z, h)`` (m),
+            for diagnostics.
+        weights: ``(m,)`` their final robust weights (0: rejected as outliers).
+    """
+
+    x: Polynomial
+    y: Polynomial
+    base_z: float
+    h_max: float
+    levels: FloatArray
+    weights: FloatArray
+    _h_table: FloatArray = field(repr=False)
+    _s_table: FloatArray = field(repr=False)
+
+    @property
+    def length(self) -> float:
+        """Arc length (m) from the base (``h = 0``) to ``h_max``."""
+        return float(self._s_table[-1])
+
+    def _h(self, s: npt.ArrayLike) -> FloatArray:
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        h = np.interp(s, self._s_table, self._h_table)
+        # beyond the table, extrapolate with its end slopes (dh/ds) rather than clamp
+        lo, hi = s < 0, s > self._s_table[-1]
+        if lo.any() or hi.any():
+            g0 = (self._h_table[1] - self._h_table[0]) / (self._s_table[1] - self._s_table[0])
+            g1 = (self._h_table[-1] - self._h_table[-2]) / (self._s_table[-1] - self._s_table[-2])
+            h = np.where(lo, s * g0, h)
+            h = np.where(hi, self._h_table[-1] + (s - self._s_table[-1]) * g1, h)
+        return h
+
+    def height(self, s: npt.ArrayLike) -> FloatArray:
+        """Height ``h`` (m) above the base of the axis points at arc lengths ``s`` (m)."""
+        return self._h(s)
+
+    def point(self, s: npt.ArrayLike) -> FloatArray:
+        """Axis points ``(n, 3)`` (m) at arc lengths ``s`` (m) from the base."""
+        h = self._h(s)
+        return np.c_[self.x(h), self.y(h), self.base_z + h]
+
+    def tangent(self, s: npt.ArrayLike) -> FloatArray:
+        """Unit tangents ``(n, 3)`` (pointing up the stem) at arc lengths ``s`` (m)."""
+        h = self._h(s)
+        d = np.c_[self.x.deriv()(h), self.y.deriv()(h), np.ones_like(h)]
+        return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def _level_centre(xy: FloatArray) -> tuple[FloatArray, bool]:
+    """Centre (2,) of one band's xy: a geometric circle fit refitted on its
+    inliers (branch points in the band would drag a single fit), or the
+    median when the fit fails or is implausible. Returns (centre, was_fit)."""
+    from .reference import fit_circle
+
+    med = np.median(xy, axis=0)
+    if len(xy) < 8:
+        return med, False
+    span = float(np.max(np.ptp(xy, axis=0)))
+    pts = xy
+    centre = None
+    for _ in range(2):
+        try:
+            f = fit_circle(pts, method="lm")
+        except Exception:  # degenerate (collinear) bands: fall back to the median
+            break
+        c = np.asarray(f.centre, dtype=float)
+        # a scan sees part of the stem: an arc whose fit runs off to a huge
+        # circle is no better than the median
+        if not (f.converged and np.isfinite(f.radius) and 0 < f.radius < span and np.linalg.norm(c - med) < span):
+            break
+        centre = c
+        dist = np.abs(np.linalg.norm(xy - c, axis=1) - f.radius)
+        keep = dist < max(3.0 * 1.4826 * float(np.median(dist)), 0.005)
+        if keep.sum() < 8 or keep.all():
+            break
+        pts = xy[keep]
+    return (centre, True) if centre is not None else (med, False)
+
+
+def stem_axis(
+    xyz: npt.ArrayLike,
+    height: npt.ArrayLike,
+    *,
+    step: float = 0.25,
+    band: float = 0.1,
+    max_height: float | None = None,
+    degree: int = 3,
+    min_points: int = 10,
+) -> StemAxis:
+    """Estimates one tree's stem axis from its wood points.
+
+    Every ``step`` metres of height from 0 the points whose height lies
+    within ``band / 2`` of the level give a centre (a geometric circle fit
+    to their xy, refitted on its inliers, or their median if it fails); then
+    ``x(h)`` and ``y(h)`` are fitted to the centres by polynomials of
+    ``degree`` by iteratively reweighted least squares (Tukey's biweight), so
+    leaning and swept stems are followed while levels spoiled by branches
+    or occlusion are down-weighted. The base height is the ground plane
+    under the base centre, fitted to ``z - height`` of all points.
+
+    Args:
+        xyz: Wood points ``(n, 3)`` of one tree (m).
+        height: Their heights above ground ``(n,)`` (m).
+        step: Spacing of the levels (m).
+        band: Thickness of each level's band (m).
+        max_height: Highest level (m); default the highest point. Keep it
+            below the crown base: a whorl of branches is not a stem.
+        degree: Polynomial degree (lowered if few levels have points).
+        min_points: Fewest points for a level to count.
+
+    Returns:
+        The :class:`StemAxis`.
+
+    Raises:
+        ValueError: Empty, non-finite or mismatched inputs, bad settings, or
+            fewer than two levels with ``min_points`` points.
+    """
+    p, h = _xyz_height(xyz, height)
+    _positive(step=step, band=band)
+    if degree < 1:
+        raise ValueError(f"degree must be at least 1, got {degree}")
+    top = float(h.max()) if max_height is None else float(max_height)
+    if not np.isfinite(top) or top <= 0:
+        raise ValueError(f"max_height must be positive (m), got {max_height}")
+    # the base plane: ground is locally planar under one stem's footprint
+    A = np.c_[p[:, 0], p[:, 1], np.ones(len(p))]
+    plane = np.linalg.lstsq(A, p[:, 2] - h, rcond=None)[0] if len(p) >= 3 else np.array([0.0, 0.0, np.mean(p[:, 2] - h)])
+
+    order = np.argsort(h)
+    hs = h[order]
+    rows, fitted = [], []
+    for lev in np.arange(0.0, top + 1e-9, step):
+        a, b = np.searchsorted(hs, [lev - band / 2, lev + band / 2])
+        if b - a < min_points:
+            continue
+        idx = order[a:b]
+        c, ok = _level_centre(p[idx, :2])
+        rows.append([c[0], c[1], float(np.median(p[idx, 2])), lev])
+        fitted.append(ok)
+    if len(rows) < 2:
+        raise ValueError(f"only {len(rows)} height levels have {min_points}+ points: too few for an axis")
+    lv = np.array(rows)
+    deg = min(degree, len(lv) - 1)
+    w = np.where(np.array(fitted), 1.0, 0.5)  # a median centre is biased towards the scanner: trust it less
+    x_poly = y_poly = None
+    for _ in range(10):
+        x_poly = Polynomial.fit(lv[:, 3], lv[:, 0], deg, w=np.sqrt(w))
+        y_poly = Polynomial.fit(lv[:, 3], lv[:, 1], deg, w=np.sqrt(w))
+        r = np.hypot(lv[:, 0] - x_poly(lv[:, 3]), lv[:, 1] - y_poly(lv[:, 3]))
+        # scale floored at 2 mm: centres this close agree within the scan's noise
+        scale = max(1.4826 * float(np.median(r)), 0.002)
+        u = r / (4.685 * scale)
+        w_new = np.where(u < 1, (1 - u * u) ** 2, 0.0) * np.where(np.array(fitted), 1.0, 0.5)
+        if (w_new > 0).sum() <= deg:
+            break
+        if np.allclose(w_new, w, atol=1e-6):
+            w = w_new
+            break
+        w = w_new
+    assert x_poly is not None and y_poly is not None
+    bx, by = float(x_poly(0.0)), float(y_poly(0.0))
+    base_z = float(plane[0] * bx + plane[1] * by + plane[2])
+
+    h_max = float(lv[:, 3].max())
+    n = max(2, int(np.ceil(h_max / _TABLE_STEP)) + 1)
+    ht = np.linspace(0.0, h_max, n)
+    speed = np.sqrt(x_poly.deriv()(ht) ** 2 + y_poly.deriv()(ht) ** 2 + 1.0)
+    st = np.r_[0.0, np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(ht))]
+    return StemAxis(x_poly, y_poly, base_z, h_max, lv, w, ht, st)
+
+
+@dataclass(frozen=True, eq=False)
+class Slice:
+    """One slab of points perpendicular to the stem axis.
+
+    Attributes:
+        s: Arc length (m) of its centre along the axis from the base.
+        centre: The axis point ``(3,)`` (m).
+        tangent: The unit axis tangent ``(3,)``, the slab's normal.
+        xy: Points ``(k, 2)`` projected on the slab's plane (m), in the frame
+            ``(u, v)`` centred on ``centre``: ``u, v`` are east and north
+            rotated with the tangent (the simulator's frame), so a vertical
+            stem's slice keeps its map orientation.
+        index: ``(k,)`` indices of the points into the ``xyz`` given.
+        is_dbh: The slice at breast height.
+        u, v: The frame's axes ``(3,)``.
+    """
+
+    s: float
+    centre: FloatArray
+    tangent: FloatArray
+    xy: FloatArray
+    index: npt.NDArray[np.intp]
+    is_dbh: bool = False
+    u: FloatArray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]), repr=False)
+    v: FloatArray = field(default_factory=lambda: np.array([0.0, 1.0, 0.0]), repr=False)
+
+
+def _frame(t: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """East and north rotated by the smallest rotation taking up to ``t``
+    (Rodrigues): twist-free, and the identity for a vertical axis."""
+    ez = np.array([0.0, 0.0, 1.0])
+    k = np.cross(ez, t)
+    sn, c = float(np.linalg.norm(k)), float(t[2])
+    if sn < 1e-12:
+        return np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+    k /= sn
+
+    def rot(a: FloatArray) -> FloatArray:
+        return a * c + np.cross(k, a) * sn + k * (k @ a) * (1 - c)
+
+    return rot(np.array([1.0, 0.0, 0.0])), rot(np.array([0.0, 1.0, 0.0]))
+
+
+def cut_slices(
+    xyz: npt.ArrayLike,
+    height: npt.ArrayLike,
+    axis: StemAxis,
+    *,
+    step: float = 0.5,
+    thickness: float = 0.05,
+    start: float = 0.5,
+    stop: float | None = None,
+    dbh_height: float = 1.3,
+    max_radius: float | None = None,
+) -> list[Slice]:
+    """Cuts slabs perpendicular to the stem axis.
+
+    Slabs are centred at arc lengths ``s = start, start + step, ...`` up to
+    ``stop`` (default :attr:`StemAxis.length`), plus one at ``dbh_height``
+    flagged ``is_dbh`` (if a regular slice falls within 0.1 mm of it, that
+    one is flagged instead of adding a duplicate). A slab takes the points
+    within ``thickness / 2`` of its plane, measured along the local tangent,
+    so the cut of a leaning stem is its true (circular) cross-section.
+
+    Args:
+        xyz: Points ``(n, 3)`` (m), usually one tree's wood points.
+        height: Their heights above ground ``(n,)`` (m); used only to check
+            the inputs match (the slabs follow the axis, not the ground).
+        axis: From :func:`stem_axis`.
+        step, thickness, start, stop, dbh_height: Arc lengths (m) along the axis.
+        max_radius: Keep only points within this distance (m) of the axis
+            point; default all (split branch cuts off with :func:`components`).
+
+    Returns:
+        The slices in increasing ``s``, empty ones included (``k = 0``).
+    """
+    p, _ = _xyz_height(xyz, height)
+    _positive(step=step, thickness=thickness)
+    if not np.isfinite(start) or start < 0:
+        raise ValueError(f"start must be a non-negative arc length (m), got {start}")
+    end = axis.length if stop is None else float(stop)
+    if not np.isfinite(end):
+        raise ValueError(f"stop must be finite (m), got {stop}")
+    if max_radius is not None:
+        _positive(max_radius=max_radius)
+    ss = list(np.arange(start, end + 1e-9, step)) if end >= start else []
+    flags = [abs(s - dbh_height) < 1e-4 for s in ss]
+    if dbh_height is not None and np.isfinite(dbh_height) and not any(flags):
+        ss.append(float(dbh_height))
+        flags.append(True)
+    out = []
+    for s, dbh in sorted(zip(ss, flags)):
+        c = axis.point(s)[0]
+        t = axis.tangent(s)[0]
+        u, v = _frame(t)
+        d = p - c
+        sel = np.abs(d @ t) <= thickness / 2
+        if max_radius is not None:
+            sel &= np.linalg.norm(d, axis=1) <= max_radius
+        idx = np.flatnonzero(sel)
+        dd = d[idx]
+        out.append(Slice(float(s), c, t, np.c_[dd @ u, dd @ v], idx, bool(dbh), u, v))
+    return out
+
+
+def components(xy: npt.ArrayLike, *, eps: float | None = None, min_samples: int = 5) -> list[npt.NDArray[np.intp]]:
+    """Splits a slice into connected pieces by DBSCAN.
+
+    Args:
+        xy: Slice points ``(k, 2)`` (m).
+        eps: Neighbourhood radius (m). Default three times the median distance
+            from a point to its ``min_samples - 1``-th nearest neighbour
+            (DBSCAN's k-distance), at least 1.5 cm. Not the nearest-neighbour
+            distance: along a scan line points are far closer than between
+            lines, so that would break a sparsely scanned stem into pieces;
+            the k-distance spans the lines, so a typical outline point is a
+            core point and small occlusion gaps are bridged, while a branch
+            cut more than a few centimetres off stays apart (within ~15 cm
+            of its insertion a branch still touches the stem and merges).
+        min_samples: Points within ``eps`` for a core point.
+
+    Returns:
+        Index arrays into ``xy``, one per component, largest first (ties by
+        first index); DBSCAN's noise points are in none. Empty for no points.
+    """
+    from sklearn.cluster import DBSCAN
+
+    q = np.asarray(xy, dtype=float)
+    if q.ndim != 2 or q.shape[1] != 2:
+        raise ValueError(f"xy must have shape (k, 2), got {q.shape}")
+    if not np.isfinite(q).all():
+        raise ValueError("xy must be finite (no NaN or inf)")
+    if min_samples < 1:
+        raise ValueError(f"min_samples must be at least 1, got {min_samples}")
+    if eps is not None:
+        _positive(eps=eps)
+    if len(q) == 0:
+        return []
+    if eps is None:
+        k = min(min_samples, len(q))  # the point itself and its k - 1 nearest others
+        if k < 2:
+            eps = 0.015
+        else:
+            from scipy.spatial import cKDTree
+
+            dist, _ = cKDTree(q).query(q, k=k)
+            eps = max(3.0 * float(np.median(dist[:, -1])), 0.015)
+    labels = DBSCAN(eps=eps, min_samples=min_samples).fit_predict(q)
+    groups = [np.flatnonzero(labels == k) for k in np.unique(labels) if k >= 0]
+    groups.sort(key=lambda g: (-len(g), int(g[0])))
+    return groups

@@ -1,0 +1,223 @@
+"""Slicing stage: stem axis, slices perpendicular to it and their
+components, checked against the simulator's true axes and sections.
+
+Scans are coarse (4 and 6 mrad) and stems meshed coarsely (96 vertices around):
+the axis and a tape at 1 cm tolerance need neither the fine bark mesh nor
+dense points, and the whole module runs in a few seconds.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import vdt
+from vdt.slicing import Slice, StemAxis, components, cut_slices, stem_axis
+from vdt.synthetic import Mesh, Scene, Stem, Tree, plot
+from vdt.synthetic.scene import Ground
+from vdt.synthetic.trees import BRANCH, STEM, MeshResolution
+
+COARSE = MeshResolution(stem_around=96, stem_step=0.03, stem_around_upper=48)
+
+_cache: dict[str, tuple] = {}
+
+
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    return math.degrees(math.acos(min(1.0, float(a @ b) / float(np.linalg.norm(a) * np.linalg.norm(b)))))
+
+
+def _wood(scene, pts, classes=(STEM,)):
+    m = (pts["tree_id"] == 0) & np.isin(pts["classification"], classes)
+    xyz = pts.xyz[m]
+    return xyz, xyz[:, 2] - scene.ground.height(xyz[:, 0], xyz[:, 1]), np.flatnonzero(m)
+
+
+def _top(scan, cap: float = 5.0) -> float:
+    """Highest axis level to fit: the crown base (NaN for a bare stem), at most ``cap`` m."""
+    return float(np.nanmin([scan.truth.trees["crown_base_height"][0], cap]))
+
+
+def _rubber():
+    """One 5-year rubber tree on its (sloping, bumpy) plot."""
+    if "rubber" not in _cache:
+        scene = plot("rubber-5y", seed=0, n_trees=1, resolution=COARSE)
+        # 4 mrad: at 6 the crown's stem gets one or two scan lines per slab
+        scan = scene.scan(resolution=4e-3)
+        _cache["rubber"] = (scene, scan)
+    return _cache["rubber"]
+
+
+def _leaning():
+    """A bare stem leaning 20 degrees and swept 10 cm, on flat ground."""
+    if "leaning" not in _cache:
+        stem = Stem(0.0, 0.0, 0.0, length=8.0, radius=0.1, lean_deg=20.0, lean_azimuth_deg=30.0,
+                    sweep=0.1, sweep_azimuth_deg=120.0)
+        tree = Tree(0, stem, leaf_density=0.0, resolution=COARSE)
+        scene = Scene([tree], Ground(), Mesh.empty(), (-6.0, -6.0, 6.0, 6.0), COARSE)
+        _cache["leaning"] = (scene, scene.scan(resolution=6e-3))
+    return _cache["leaning"]
+
+
+# -- axis -------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("case", ["rubber", "leaning"])
+def test_axis_passes_within_a_centimetre_of_the_true_axis(case: str) -> None:
+    scene, scan = _rubber() if case == "rubber" else _leaning()
+    xyz, h, _ = _wood(scene, scan.points)
+    top = _top(scan)
+    axis = stem_axis(xyz, h, max_height=top)
+    assert isinstance(axis, StemAxis)
+    stem = scene.trees[0].stem
+    for s in (1.3, 3.0):
+        assert np.linalg.norm(axis.point(s)[0] - stem.point_at(s)[0]) < 0.01, s
+    # the base is the stem's ground point, and s is arc length from it
+    assert np.linalg.norm(axis.point(0.0)[0] - stem.point_at(0.0)[0]) < 0.02
+    assert axis.length > top - 0.25  # levels every 0.25 m up to the top
+
+
+def test_tangent_follows_a_leaning_stem_within_two_degrees() -> None:
+    scene, scan = _leaning()
+    assert scan.truth.trees["tilt"][0] > 5.0
+    xyz, h, _ = _wood(scene, scan.points)
+    axis = stem_axis(xyz, h, max_height=5.0)
+    stem = scene.trees[0].stem
+    for s in (0.5, 1.3, 3.0, 4.5):
+        assert _angle_deg(axis.tangent(s)[0], stem.axis.tangent(s)[0]) < 2.0, s
+    # arc length exceeds height on a leaning stem: about 1 / cos(20 deg)
+    assert axis.height(3.0)[0] == pytest.approx(3.0 * math.cos(math.radians(20.0)), abs=0.05)
+
+
+# -- slices -----------------------------------------------------------------
+
+
+def test_slices_every_half_metre_up_to_the_crown_base_and_one_at_dbh() -> None:
+    scene, scan = _rubber()
+    xyz, h, _ = _wood(scene, scan.points)
+    cbh = float(scan.truth.trees["crown_base_height"][0])
+    axis = stem_axis(xyz, h, max_height=cbh)
+    slices = cut_slices(xyz, h, axis, stop=cbh)
+    assert all(isinstance(sl, Slice) for sl in slices)
+    regular = [sl.s for sl in slices if not sl.is_dbh]
+    np.testing.assert_allclose(regular, np.arange(0.5, cbh + 1e-9, 0.5))
+    dbh = [sl for sl in slices if sl.is_dbh]
+    assert len(dbh) == 1 and dbh[0].s == 1.3
+    assert [sl.s for sl in slices] == sorted(sl.s for sl in slices)
+    for sl in slices:
+        assert len(sl.index) == len(sl.xy) > 50
+        # the points lie in the slab, and xy is their offset in the slab's plane
+        d = xyz[sl.index] - sl.centre
+        assert np.abs(d @ sl.tangent).max() <= 0.025 + 1e-12
+        np.testing.assert_allclose(np.hypot(*sl.xy.T) ** 2 + (d @ sl.tangent) ** 2, (d * d).sum(1), atol=1e-12)
+
+
+@pytest.mark.parametrize("case", ["rubber", "leaning"])
+def test_dbh_slice_girth_is_within_a_centimetre_of_the_truth(case: str) -> None:
+    scene, scan = _rubber() if case == "rubber" else _leaning()
+    xyz, h, _ = _wood(scene, scan.points)
+    axis = stem_axis(xyz, h, max_height=_top(scan))
+    (sl,) = [s for s in cut_slices(xyz, h, axis, stop=2.0) if s.is_dbh]
+    m = vdt.measure_slice(sl.xy, method="limit", fill_gaps=True)
+    assert abs(m.girth_diameter - float(scan.truth.trees["dbh"][0])) < 0.01
+
+
+def _second_harmonic(xy: np.ndarray) -> float:
+    """Amplitude (m) of the cos 2θ, sin 2θ terms of the radius about the fitted
+    centre: half the difference of an ellipse's axes, ~0 for a circle."""
+    c = np.asarray(vdt.fit_circle(xy, method="lm").centre)
+    d = xy - c
+    th, r = np.arctan2(d[:, 1], d[:, 0]), np.hypot(d[:, 0], d[:, 1])
+    A = np.c_[np.ones_like(th), np.cos(2 * th), np.sin(2 * th)]
+    coef = np.linalg.lstsq(A, r, rcond=None)[0]
+    return float(np.hypot(coef[1], coef[2]))
+
+
+def test_leaning_stem_slice_is_a_circle_where_a_horizontal_cut_is_an_ellipse() -> None:
+    scene, scan = _leaning()
+    xyz, h, _ = _wood(scene, scan.points)
+    axis = stem_axis(xyz, h, max_height=5.0)
+    (sl,) = [s for s in cut_slices(xyz, h, axis, stop=2.0) if s.is_dbh]
+    horizontal = np.abs(xyz[:, 2] - sl.centre[2]) < 0.025
+    # a 20 degree lean stretches a horizontal cut by 1/cos 20: (a - b)/2 ~ 3 mm on a 10 cm radius
+    assert _second_harmonic(xyz[horizontal, :2]) > 2.5e-3
+    assert _second_harmonic(sl.xy) < 1.0e-3
+    assert float(vdt.fit_circle(sl.xy).radius) == pytest.approx(float(scan.truth.trees["dbh"][0]) / 2, abs=3e-3)
+
+
+# -- components ---------------------------------------------------------------
+
+
+def test_components_of_a_slice_through_a_whorl_put_the_stem_first() -> None:
+    scene, scan = _rubber()
+    pts = scan.points
+    xyz, h, rows = _wood(scene, pts, classes=(STEM, BRANCH))
+    tree = scene.trees[0]
+    first = min(b.position for b in tree.branches)
+    axis = stem_axis(xyz, h, max_height=first + 0.75)
+    # 25 cm above the insertion the branch is cut clear of the stem (closer, it touches it)
+    s_cut = first + 0.25
+    (sl,) = [s for s in cut_slices(xyz, h, axis, start=s_cut, stop=s_cut, dbh_height=1.3) if s.s == s_cut]
+    labels = pts["classification"][rows[sl.index]]
+    assert (labels == BRANCH).sum() > 50  # the slab does cut branches
+    comps = components(sl.xy)
+    assert len(comps) >= 2
+    assert [len(c) for c in comps] == sorted((len(c) for c in comps), reverse=True)
+    stem_pts = labels[comps[0]] == STEM
+    assert stem_pts.mean() > 0.95
+    assert stem_pts.sum() > 0.9 * (labels == STEM).sum()
+    assert (labels[comps[1]] == BRANCH).mean() > 0.95
+    # no point in two components, all indices valid
+    allidx = np.concatenate(comps)
+    assert len(np.unique(allidx)) == len(allidx) and allidx.max() < len(sl.xy)
+
+
+def test_components_default_eps_and_simple_clusters() -> None:
+    rng = np.random.default_rng(0)
+    t = rng.uniform(0, 2 * np.pi, 400)
+    stem = np.c_[0.1 * np.cos(t), 0.1 * np.sin(t)]
+    t2 = rng.uniform(0, 2 * np.pi, 60)
+    branch = np.c_[0.3 + 0.02 * np.cos(t2), 0.02 * np.sin(t2)]
+    noise = np.array([[1.0, 1.0], [-1.0, 1.0]])
+    xy = np.concatenate([branch, stem, noise])
+    comps = components(xy)
+    assert len(comps) == 2
+    np.testing.assert_array_equal(comps[0], np.arange(60, 460))
+    np.testing.assert_array_equal(comps[1], np.arange(60))
+    assert components(np.zeros((0, 2))) == []
+
+
+# -- bad inputs -----------------------------------------------------------------
+
+
+def test_bad_inputs_raise_clear_value_errors() -> None:
+    xyz = np.c_[np.zeros(50), np.zeros(50), np.linspace(0, 3, 50)]
+    h = xyz[:, 2].copy()
+    with pytest.raises(ValueError, match="no points"):
+        stem_axis(np.zeros((0, 3)), np.zeros(0))
+    with pytest.raises(ValueError, match="50 points but height has 49"):
+        stem_axis(xyz, h[:-1])
+    with pytest.raises(ValueError, match=r"shape \(n, 3\)"):
+        stem_axis(xyz[:, :2], h)
+    bad = xyz.copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        stem_axis(bad, h)
+    with pytest.raises(ValueError, match="finite"):
+        stem_axis(xyz, np.where(np.arange(50) == 7, np.nan, h))
+    with pytest.raises(ValueError, match="step must be a positive"):
+        stem_axis(xyz, h, step=0.0)
+    with pytest.raises(ValueError, match="too few for an axis"):
+        stem_axis(xyz[:5], h[:5])
+    scene, scan = _leaning()
+    wx, wh, _ = _wood(scene, scan.points)
+    axis = stem_axis(wx, wh, max_height=3.0)
+    with pytest.raises(ValueError, match="points but height"):
+        cut_slices(wx, wh[:-1], axis)
+    with pytest.raises(ValueError, match="thickness must be a positive"):
+        cut_slices(wx, wh, axis, thickness=-0.05)
+    with pytest.raises(ValueError, match=r"shape \(k, 2\)"):
+        components(np.zeros((10, 3)))
+    with pytest.raises(ValueError, match="finite"):
+        components(np.array([[0.0, np.nan], [0.0, 0.0]]))
