@@ -1,5 +1,13 @@
 //! Plane geometry shared by the stages: convex hulls and polygon measures.
 
+/// Bounding box of `points` as `[xmin, ymin, xmax, ymax]` (infinite bounds if empty).
+pub fn bounding_box(points: &[[f64; 2]]) -> [f64; 4] {
+    points.iter().fold(
+        [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY],
+        |b, p| [b[0].min(p[0]), b[1].min(p[1]), b[2].max(p[0]), b[3].max(p[1])],
+    )
+}
+
 /// Convex hull of `points`, counter-clockwise, without repeating the first
 /// vertex (Andrew's monotone chain). Collinear points are dropped.
 ///

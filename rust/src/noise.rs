@@ -13,6 +13,8 @@
 //! from their fit are strays (twigs, mixed pixels) whose fit extrapolates:
 //! they go to the denoised place of their nearest regular point.
 
+use crate::geometry::bounding_box;
+
 /// Fewest and most neighbours in a local fit.
 pub const MIN_NEIGHBOURS: usize = 12;
 /// Most neighbours in a local fit.
@@ -57,14 +59,8 @@ struct Grid<'a> {
 
 impl<'a> Grid<'a> {
     fn new(pts: &'a [[f64; 2]], bin: f64) -> Self {
-        let mut lo = [f64::INFINITY; 2];
-        let mut hi = [f64::NEG_INFINITY; 2];
-        for p in pts {
-            for a in 0..2 {
-                lo[a] = lo[a].min(p[a]);
-                hi[a] = hi[a].max(p[a]);
-            }
-        }
+        let b = bounding_box(pts);
+        let (lo, hi) = ([b[0], b[1]], [b[2], b[3]]);
         let bin = bin.max((hi[0] - lo[0]).max(hi[1] - lo[1]) / 2048.0).max(1e-12);
         let nx = ((hi[0] - lo[0]) / bin) as usize + 1;
         let ny = ((hi[1] - lo[1]) / bin) as usize + 1;
@@ -295,15 +291,8 @@ pub fn fit_surface(xy: &[[f64; 2]]) -> SurfaceFit {
     if n < MIN_NEIGHBOURS {
         return SurfaceFit { points: xy.to_vec(), normals: vec![[0.0; 2]; n], residuals: vec![0.0; n], sigma: 0.0, window: 0.0 };
     }
-    let mut lo = [f64::INFINITY; 2];
-    let mut hi = [f64::NEG_INFINITY; 2];
-    for p in xy {
-        for a in 0..2 {
-            lo[a] = lo[a].min(p[a]);
-            hi[a] = hi[a].max(p[a]);
-        }
-    }
-    let extent = (hi[0] - lo[0]).max(hi[1] - lo[1]);
+    let b = bounding_box(xy);
+    let extent = (b[2] - b[0]).max(b[3] - b[1]);
     // Bins about half a neighbourhood wide along an outline of ~pi * extent:
     // a query then looks at a few bins only.
     let spacing = std::f64::consts::PI * extent / n as f64;

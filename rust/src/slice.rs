@@ -59,13 +59,7 @@ impl Slice {
                 xy[i]
             )));
         }
-        let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
-        for p in xy {
-            b[0] = b[0].min(p[0]);
-            b[1] = b[1].min(p[1]);
-            b[2] = b[2].max(p[0]);
-            b[3] = b[3].max(p[1]);
-        }
+        let b = crate::geometry::bounding_box(xy);
         let (w, h) = (b[2] - b[0], b[3] - b[1]);
         if w.max(h) > MAX_EXTENT_M {
             return Err(invalid(format!(
