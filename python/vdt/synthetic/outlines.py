@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -155,13 +155,9 @@ def lobed(
 
 
 def fluted(radius: float, depth: float = 0.004, flutes: int = 12, centre: tuple[float, float] = (0.0, 0.0)) -> Outline:
-    """A stem with ``flutes`` shallow grooves ``depth`` metres deep (peak to trough)."""
-    amp = depth / (2.0 * radius)
-    return Outline(
-        f"fluted n={flutes}",
-        lambda t: radius * (1.0 + amp * np.cos(flutes * t)),
-        centre,
-    )
+    """A stem with ``flutes`` shallow grooves ``depth`` metres deep (peak to
+    trough): a lobed outline of many small lobes."""
+    return replace(lobed(radius, depth / (2.0 * radius), flutes, 0.0, centre), name=f"fluted n={flutes}")
 
 
 def buttressed(
