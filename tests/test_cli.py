@@ -7,7 +7,7 @@ from vdt.pointcloud import PointCloud
 
 
 def test_demo_prints_truth_beside_measurement_and_writes_figures(tmp_path, capsys):
-    assert main(["demo", "-o", str(tmp_path), "--method", "limit"]) == 0
+    assert main(["tape-demo", "-o", str(tmp_path), "--method", "limit"]) == 0
     out = capsys.readouterr().out
     assert "true tape D" in out and "circle r=0.15" in out
     assert (tmp_path / "demo-footprints.png").stat().st_size > 10_000

@@ -16,6 +16,7 @@ True
 from ._core import __version__
 from .amelioration import Completeness, Ellipse, FilledSlice, completeness, fill_gaps, fit_ellipse
 from .measurement import GapFill, NoiseInfo, Region, SliceMeasurement, TapeDiagnostics
+from .pipeline import PlotResult, measure_plot
 from .pointcloud import PointCloud
 from .reading import read
 from .reference import CIRCLE_METHODS, CYLINDER_METHODS, CircleFit, CylinderFit, fit_circle, fit_cylinder
@@ -31,6 +32,7 @@ __all__ = [
     "GapFill",
     "CylinderFit",
     "NoiseInfo",
+    "PlotResult",
     "PointCloud",
     "Region",
     "SliceMeasurement",
@@ -42,6 +44,7 @@ __all__ = [
     "fit_ellipse",
     "fit_circle",
     "fit_cylinder",
+    "measure_plot",
     "measure_slice",
     "measure_slices",
     "read",

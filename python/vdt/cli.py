@@ -1,9 +1,13 @@
 """The ``vdt`` command.
 
-``vdt demo`` simulates stem cross-sections of known shape as a scanner sees
-them (dense, noisy, or with an occluded sector), measures them with the
-virtual diameter tape, prints the truth beside the measurements and writes a
-figure of the footprints.
+- ``vdt measure INPUT -o OUTDIR``: the whole pipeline on a plot scan
+  (:func:`vdt.measure_plot`), writing the trees and sections tables, a
+  labelled copy of the points and ``run.json``.
+- ``vdt demo``: simulates a 10-tree plot, scans it, measures it and prints
+  the trees beside the truth, with the outputs and a figure.
+- ``vdt tape-demo``: stem cross-sections of known shape measured by the tape,
+  truth beside measurement, with figures of the footprints.
+- ``vdt simulate``: writes a simulated scan and its truth.
 """
 
 from __future__ import annotations
@@ -12,6 +16,8 @@ import argparse
 import sys
 import time
 from pathlib import Path
+
+import numpy as np
 
 
 from . import __version__, measure_slice, measure_slices
@@ -38,7 +44,7 @@ def _write_figure_atomically(fig, path: Path) -> None:
         fig.savefig(tmp, dpi=130)
 
 
-def demo(outdir: Path, method: str, threads: int | None) -> int:
+def tape_demo(outdir: Path, method: str, threads: int | None) -> int:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -90,6 +96,114 @@ def demo(outdir: Path, method: str, threads: int | None) -> int:
     return 0 if all(m.closed for m in results) else 1
 
 
+def measure(args: argparse.Namespace) -> int:
+    from .pipeline import measure_plot
+
+    if not Path(args.input).exists():
+        print(f"vdt measure: {args.input}: no such file", file=sys.stderr)
+        return 2
+    try:
+        result = measure_plot(args.input, step=args.step, thickness=args.thickness, method=args.method,
+                              jobs=args.jobs, seed=args.seed, progress=not args.quiet)
+    except (ValueError, TypeError, OSError) as e:
+        print(f"vdt measure: {e}", file=sys.stderr)
+        return 2
+    paths = result.write(args.outdir, points=not args.no_points)
+    print(result.summary())
+    for kind, path in paths.items():
+        print(f"{kind}: {path}")
+    return 0
+
+
+def _demo_figure(result, truth, matched, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(1, 2, figsize=(13, 6))
+    a.scatter(truth["x"], truth["y"], s=80, facecolors="none", edgecolors="k", label="true stem bases")
+    t = result.trees
+    a.scatter(t["x"], t["y"], s=12, c="tab:red", label="found by vdt")
+    for _, row in t.iterrows():
+        if np.isfinite(row["dbh"]):
+            a.add_patch(plt.Circle((row["x_dbh"], row["y_dbh"]), row["dbh"] * 2, fill=False, color="tab:green"))
+        a.annotate(str(row["tree_id"]), (row["x"], row["y"]), textcoords="offset points", xytext=(6, 6))
+    a.set_aspect("equal")
+    a.set_xlabel("x (m)")
+    a.set_ylabel("y (m)")
+    a.set_title("Plot map: stems found (DBH circles drawn 4x)")
+    a.legend(loc="best", fontsize=8, framealpha=0.9)
+    a.margins(0.15)
+    ok = matched.dropna(subset=["dbh"])
+    lo, hi = ok["true_dbh"].min() * 100 - 1, ok["true_dbh"].max() * 100 + 1
+    b.plot([lo, hi], [lo, hi], "k--", lw=1)
+    b.scatter(ok["true_dbh"] * 100, ok["dbh"] * 100, label="virtual diameter tape")
+    b.scatter(ok["true_dbh"] * 100, ok["dbh_circle"] * 100, marker="x", label="circle fit (least squares)")
+    b.set_xlabel("true DBH (cm)")
+    b.set_ylabel("measured DBH (cm)")
+    b.set_title("DBH against the simulator's truth")
+    b.legend()
+    fig.tight_layout()
+    _write_figure_atomically(fig, path)
+    plt.close(fig)
+
+
+def demo(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from .pipeline import measure_plot
+    from .synthetic import plot
+
+    outdir: Path = args.outdir
+    print(f"vdt {__version__} demo: a simulated {args.preset} plot of 10 trees, scanned from five positions "
+          f"({args.resolution} mrad, 4 mm noise), measured by the whole pipeline\n")
+    t0 = time.perf_counter()
+    scene = plot(args.preset, seed=args.seed)
+    scan = scene.scan(resolution=args.resolution * 1e-3, seed=args.seed, threads=args.jobs)
+    t1 = time.perf_counter()
+    print(f"simulated scan: {len(scan.points):,} points in {t1 - t0:.1f} s")
+    result = measure_plot(scan, jobs=args.jobs, seed=args.seed, progress=not args.quiet)
+    t2 = time.perf_counter()
+    print(f"measured in {t2 - t1:.1f} s (" + ", ".join(f"{k} {v:.1f} s" for k, v in result.timings.items()
+                                                      if k != "total") + ")\n")
+    truth = scan.truth.trees
+    rows = []
+    for _, tr in truth.iterrows():
+        t = result.trees
+        d = np.hypot(t["x"] - tr["x"], t["y"] - tr["y"]) if len(t) else pd.Series(dtype=float)
+        k = int(d.idxmin()) if len(d) and d.min() < 0.3 else None
+        got = t.loc[k] if k is not None else None
+        rows.append({"true_id": int(tr["tree_id"]), "tree_id": got["tree_id"] if got is not None else None,
+                     "offset_cm": d.min() * 100 if got is not None else np.nan, "true_dbh": tr["dbh"],
+                     "dbh": got["dbh"] if got is not None else np.nan,
+                     "dbh_circle": got["dbh_circle"] if got is not None else np.nan,
+                     "true_height": tr["height"], "height": got["height"] if got is not None else np.nan,
+                     "true_crown_base": tr["crown_base_height"],
+                     "stem_top": got["stem_top"] if got is not None else np.nan})
+    m = pd.DataFrame(rows)
+    print(f"{'true':>4s} {'found':>5s} {'offset':>6s} {'true DBH':>8s} {'VDT DBH':>8s} {'error':>6s} "
+          f"{'circle':>7s} {'true h':>6s} {'height':>6s}")
+    print(f"{'tree':>4s} {'as':>5s} {'(cm)':>6s} {'(cm)':>8s} {'(cm)':>8s} {'(mm)':>6s} {'(cm)':>7s} "
+          f"{'(m)':>6s} {'(m)':>6s}")
+    for _, r in m.iterrows():
+        found = "-" if pd.isna(r["tree_id"]) else str(int(r["tree_id"]))
+        print(f"{int(r['true_id']):4d} {found:>5s} {r['offset_cm']:6.1f} {r['true_dbh'] * 100:8.2f} {r['dbh'] * 100:8.2f} "
+              f"{(r['dbh'] - r['true_dbh']) * 1000:+6.1f} {r['dbh_circle'] * 100:7.2f} {r['true_height']:6.2f} "
+              f"{r['height']:6.2f}")
+    err = (m["dbh"] - m["true_dbh"]).dropna()
+    found = int(m["tree_id"].notna().sum())
+    false = len(result.trees) - found
+    print(f"\n{found} of {len(truth)} trees found, {false} false; DBH RMSE {np.sqrt(np.mean(err ** 2)) * 100:.2f} cm "
+          f"(circle fit {np.sqrt(np.nanmean((m['dbh_circle'] - m['true_dbh']) ** 2)) * 100:.2f} cm)")
+    paths = result.write(outdir, points=not args.no_points)
+    fig = outdir / "demo-plot.png"
+    _demo_figure(result, truth, m, fig)
+    for kind, path in {**paths, "figure": fig}.items():
+        print(f"{kind}: {path}")
+    return 0 if found == len(truth) and false == 0 else 1
+
+
 def simulate(args: argparse.Namespace) -> int:
     from .synthetic import plot
 
@@ -116,8 +230,28 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="vdt", description="Virtual diameter tape: tree measurement from laser scans.")
     parser.add_argument("--version", action="version", version=f"vdt {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("demo", help="measure simulated stem cross-sections of known shape and compare with the truth")
-    p.add_argument("-o", "--outdir", type=Path, default=Path("vdt-demo"), help="where to write the figure (default: ./vdt-demo)")
+    p = sub.add_parser("measure", help="measure every tree of a plot scan (LAS/LAZ/PLY/XYZ/NPY, metres)")
+    p.add_argument("input", help="the point cloud file")
+    p.add_argument("-o", "--outdir", type=Path, required=True,
+                   help="where to write trees.csv, sections.csv, rejected.csv, points.la[sz] and run.json")
+    p.add_argument("--step", type=float, default=0.5, help="slice spacing along the stem, m (default 0.5)")
+    p.add_argument("--thickness", type=float, default=0.05, help="slice thickness, m (default 0.05)")
+    p.add_argument("--method", choices=["walk", "limit"], default="walk",
+                   help="the random tape (walk, default) or its exact limit (faster)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the fits and the tape")
+    p.add_argument("--no-points", action="store_true", help="do not write the labelled copy of the points")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    p.add_argument("-j", "--jobs", type=int, default=None, help="threads (default: all cores)")
+    p = sub.add_parser("demo", help="simulate a 10-tree plot, measure it with the whole pipeline, compare with the truth")
+    p.add_argument("-o", "--outdir", type=Path, default=Path("vdt-demo"), help="where to write (default: ./vdt-demo)")
+    p.add_argument("--preset", default="rubber-10y", help="rubber-5y, rubber-10y (default) or rubber-20y")
+    p.add_argument("--resolution", type=float, default=3.0, help="scan step, mrad (default 3)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the scene, the scan and the tape")
+    p.add_argument("--no-points", action="store_true", help="do not write the labelled points")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    p.add_argument("-j", "--jobs", type=int, default=None, help="threads (default: all cores)")
+    p = sub.add_parser("tape-demo", help="measure simulated stem cross-sections of known shape and compare with the truth")
+    p.add_argument("-o", "--outdir", type=Path, default=Path("vdt-demo"), help="where to write the figures (default: ./vdt-demo)")
     p.add_argument("--method", choices=["walk", "limit"], default="walk", help="the random tape (walk, default) or its exact limit")
     p.add_argument("-j", "--jobs", type=int, default=None, help="threads (default: all cores)")
     p = sub.add_parser("simulate", help="simulate a terrestrial laser scan of a synthetic plot, with ground truth")
@@ -130,8 +264,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--mixed-pixels", action="store_true", help="simulate mixed pixels at edges")
     p.add_argument("-j", "--jobs", type=int, default=None, help="threads (default: all cores)")
     args = parser.parse_args(argv)
+    if args.command == "measure":
+        return measure(args)
     if args.command == "demo":
-        return demo(args.outdir, args.method, args.jobs)
+        return demo(args)
+    if args.command == "tape-demo":
+        return tape_demo(args.outdir, args.method, args.jobs)
     if args.command == "simulate":
         return simulate(args)
     return 2  # pragma: no cover

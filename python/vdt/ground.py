@@ -456,6 +456,8 @@ class GroundResult:
         params: The settings used, and ``"source"``: ``"existing"`` (the
             file's class 2) or ``"pmf"``.
         timings: Seconds per step (``noise``, ``ground``, ``dtm``, ``height``, ``total``).
+        kept: Mask over the input cloud of the points in :attr:`cloud` (all
+            ``True`` without noise removal): how results map back to the input.
     """
 
     cloud: PointCloud
@@ -464,6 +466,7 @@ class GroundResult:
     height: FloatArray
     params: dict[str, Any]
     timings: dict[str, float]
+    kept: BoolArray | None = None
 
 
 def ground_stage(
@@ -509,8 +512,9 @@ def ground_stage(
     )
     timings: dict[str, float] = {}
     t0 = t = time.perf_counter()
+    kept = np.ones(len(cloud), bool)
     if denoise:
-        cloud, _ = remove_noise(cloud, k=k, std_ratio=std_ratio)
+        cloud, kept = remove_noise(cloud, k=k, std_ratio=std_ratio)
     timings["noise"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -539,4 +543,4 @@ def ground_stage(
     height = normalise_heights(cloud, model)
     timings["height"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
-    return GroundResult(cloud, ground, model, height, params, timings)
+    return GroundResult(cloud, ground, model, height, params, timings, kept)

@@ -16,7 +16,7 @@ import numpy as np
 import numpy.typing as npt
 from numpy.polynomial import Polynomial
 
-__all__ = ["StemAxis", "Slice", "stem_axis", "cut_slices", "components"]
+__all__ = ["StemAxis", "Slice", "stem_axis", "cut_slices", "components", "stem_component", "track"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -384,3 +384,157 @@ def components(xy: npt.ArrayLike, *, eps: float | None = None, min_samples: int 
     groups = [np.flatnonzero(labels == k) for k in np.unique(labels) if k >= 0]
     groups.sort(key=lambda g: (-len(g), int(g[0])))
     return groups
+
+
+def stem_component(xy: npt.ArrayLike, groups: list[npt.NDArray[np.intp]], radius: float, *,
+                   min_points: int = 10) -> npt.NDArray[np.intp] | None:
+    """The points of a slice that belong to the stem (or branch) the slice
+    was cut across, its axis at the origin, from the slice's components
+    (:func:`components`).
+
+    The main piece is the component whose inner edge (the 10th percentile
+    of its points' distances from the origin) is nearest, if within
+    ``2 radius + 5 cm`` (not the nearest centroid: where a branch leaves the
+    stem the two are one component, and the branch pulls the centroid
+    away). Other components at the same distance from the axis (median
+    within 0.6 to 1.4 times the main piece's, plus 1 cm) are parts of the
+    same ring that a sparsely scanned side split off, and join it.
+
+    Args:
+        xy: Slice points ``(k, 2)`` (m), the axis at ``(0, 0)``.
+        groups: Index arrays into ``xy``.
+        radius: Expected radius (m) of the piece.
+        min_points: Smaller components are not candidates.
+
+    Returns:
+        Sorted indices into ``xy``, or None when no component qualifies.
+    """
+    q = np.asarray(xy, dtype=float)
+    dist = np.linalg.norm(q, axis=1)
+    best, best_d = None, np.inf
+    for k, g in enumerate(groups):
+        if len(g) < min_points:
+            continue
+        d = float(np.percentile(dist[g], 10))
+        if d < best_d:
+            best, best_d = k, d
+    if best is None or best_d > 2.0 * radius + 0.05:
+        return None
+    m0 = float(np.median(dist[groups[best]]))
+    parts = [groups[best]]
+    for k, g in enumerate(groups):
+        if k == best or len(g) < min_points:
+            continue
+        m = float(np.median(dist[g]))
+        if 0.6 * m0 <= m <= 1.4 * m0 + 0.01:
+            parts.append(g)
+    return np.sort(np.concatenate(parts))
+
+
+def _centre_radius(xy: FloatArray) -> tuple[FloatArray, float]:
+    """Centre and radius of a slice piece: a geometric circle fit when it is
+    plausible, else the bounding box's centre and half its larger side."""
+    from .reference import fit_circle
+
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    box_c, box_r = 0.5 * (lo + hi), 0.5 * float(np.max(hi - lo))
+    if len(xy) >= 8:
+        try:
+            f = fit_circle(xy, method="lm")
+            c = np.asarray(f.centre, dtype=float)
+            if f.converged and 0 < f.radius < 2 * box_r + 1e-9 and np.linalg.norm(c - box_c) < box_r + 1e-9:
+                return c, float(f.radius)
+        except Exception:  # collinear or degenerate: the box will do
+            pass
+    return box_c, box_r
+
+
+def track(
+    xyz: npt.ArrayLike,
+    start: npt.ArrayLike,
+    direction: npt.ArrayLike,
+    radius: float,
+    *,
+    step: float = 0.5,
+    thickness: float = 0.05,
+    s0: float = 0.0,
+    max_slices: int = 200,
+    max_misses: int = 1,
+    max_growth: float = 1.5,
+) -> list[tuple[Slice, npt.NDArray[np.intp]]]:
+    """Follows a stem (or branch) slice by slice from a known point.
+
+    From ``start`` (an axis point) the next slice is cut ``step`` metres on
+    along ``direction``, perpendicular to it, keeping points within
+    ``2 radius + 10 cm`` of the predicted axis point; its components are
+    found (:func:`components`), the piece being followed is picked
+    (:func:`stem_component`), and its centre and radius update the axis
+    point, the direction (the mean of the old one and the last move: sweep
+    is followed, a single bad centre is not) and the radius. Tracking stops
+    after ``max_misses`` consecutive slices without the piece, when the
+    piece grows beyond ``max_growth`` times the radius (the cut ran into a
+    fork or a whorl), or after ``max_slices``.
+
+    Use it above the crown base, where a fitted axis is pulled about by
+    branches but the stem is still a clear ring in each slice.
+
+    Args:
+        xyz: Points ``(n, 3)`` (m), typically one tree's wood points.
+        start: Axis point ``(3,)`` (m) to start from (not sliced itself).
+        direction: Axis direction there ``(3,)``.
+        radius: The piece's radius at ``start`` (m).
+        step, thickness: Slice spacing and thickness along the axis (m).
+        s0: Arc length at ``start``; slices get ``s0 + step``, ``s0 + 2 step``...
+        max_slices, max_misses, max_growth: When to stop.
+
+    Returns:
+        ``(slice, piece)`` pairs: the :class:`Slice` (all its points, centred
+        on the predicted axis point) and the indices into ``slice.xy`` of the
+        piece followed.
+    """
+    from scipy.spatial import cKDTree
+
+    p = np.asarray(xyz, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"xyz must have shape (n, 3), got {p.shape}")
+    c = np.asarray(start, dtype=float).reshape(3)
+    t = np.asarray(direction, dtype=float).reshape(3)
+    if not (np.isfinite(c).all() and np.isfinite(t).all() and np.linalg.norm(t) > 0):
+        raise ValueError("start and direction must be finite and direction non-zero")
+    _positive(radius=radius, step=step, thickness=thickness)
+    t = t / np.linalg.norm(t)
+    out: list[tuple[Slice, npt.NDArray[np.intp]]] = []
+    if len(p) == 0:
+        return out
+    kd = cKDTree(p)
+    r, s, misses = float(radius), float(s0), 0
+    while len(out) < max_slices:
+        s += step
+        c_pred = c + step * t
+        reach = 2.0 * r + 0.1
+        idx = np.asarray(kd.query_ball_point(c_pred, np.hypot(reach, thickness / 2)), dtype=np.intp)
+        d = p[idx] - c_pred if len(idx) else np.zeros((0, 3))
+        along = d @ t
+        sel = (np.abs(along) <= thickness / 2) & (np.linalg.norm(d - np.outer(along, t), axis=1) <= reach)
+        idx, d = idx[sel], d[sel]
+        u, v = _frame(t)
+        xy = np.c_[d @ u, d @ v]
+        groups = components(xy) if len(xy) else []
+        piece = stem_component(xy, groups, r)
+        if piece is None:
+            misses += 1
+            if misses > max_misses:
+                break
+            c = c_pred
+            continue
+        centre2, r_new = _centre_radius(xy[piece])
+        if r_new > max_growth * r:
+            break
+        misses = 0
+        new_c = c_pred + centre2[0] * u + centre2[1] * v
+        out.append((Slice(s, c_pred, t, xy, idx, False, u, v), piece))
+        move = new_c - c
+        t = t + move / np.linalg.norm(move)
+        t /= np.linalg.norm(t)
+        c, r = new_c, max(r_new, 0.005)
+    return out

@@ -1,0 +1,644 @@
+"""The plot pipeline: from a scan of a plot to a table of trees and a table
+of cross-sections measured by the tape (the paper's Section 2.2).
+
+:func:`measure_plot` runs the stages in order, each its own module:
+reading (:mod:`vdt.reading`), ground (:mod:`vdt.ground`), segmentation
+(:mod:`vdt.segmentation`), wood and leaf (:mod:`vdt.woodleaf`), slicing and
+components (:mod:`vdt.slicing`), then amelioration and the tape
+(:func:`vdt.measure_slices`, all the plot's slices in one parallel call).
+A tree that fails at any step is kept in the table with its reason and the
+run goes on; so is a slice.
+
+Processing happens in local coordinates (the input's minus a whole-metre
+offset, so that KD-trees and fits work on small numbers); every position in
+the results is back in the input's coordinates. All lengths are metres.
+
+Example:
+    >>> import vdt                                             # doctest: +SKIP
+    >>> result = vdt.measure_plot("plot.laz")                  # doctest: +SKIP
+    >>> result.trees[["tree_id", "x", "y", "dbh", "height"]]   # doctest: +SKIP
+    >>> result.write("out/")                                   # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+import platform
+import sys
+import time
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+
+from . import slicing
+from .export import atomic_path, write_csv
+from .ground import ground_stage
+from .pointcloud import PointCloud
+from .segmentation import Stem, detect_stems, segment_trees
+from .woodleaf import separate_wood
+
+__all__ = ["PlotResult", "measure_plot", "WOOD_LEAF_CODES"]
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Values of the per-point ``wood_leaf`` label.
+WOOD_LEAF_CODES = {"not_tree": 0, "leaf": 1, "wood": 2}
+
+#: Fewest points of a slice component worth measuring.
+MIN_COMPONENT_POINTS = 10
+
+
+@dataclass
+class PlotResult:
+    """What :func:`measure_plot` measured.
+
+    Attributes:
+        trees: One row per detected tree: ``tree_id``; ``x``, ``y``, ``z``
+            the stem base (the axis where it meets the ground) and
+            ``x_dbh``, ``y_dbh`` the stem centre at breast height, in the
+            input's coordinates (m); ``dbh`` (the tape's girth diameter at
+            1.3 m along the stem, m), ``dbh_area`` (its area-equivalent
+            diameter), ``dbh_circle`` (a geometric circle fit to the same
+            points, for comparison), ``dbh_completeness`` (ideal / medium /
+            low), ``dbh_gap_filled``; ``height`` (highest point above the
+            terrain, m); ``crown_base`` (estimated height of the lowest
+            branches, m); ``stem_top`` (highest measured stem section, m of
+            arc length); ``n_points``, ``n_wood``, ``n_sections``; ``status``
+            (``"ok"``, ``"no_dbh"`` or ``"failed"``) and ``reason``.
+        sections: One row per measured slice component: ``section_id``,
+            ``tree_id``, ``s`` (arc length along the stem from the ground, m),
+            ``height`` (of the axis point above the ground, m), ``is_dbh``,
+            ``kind`` (``"stem"`` or ``"branch"``), ``component`` (0 for the
+            stem, 1, 2, ... for branch cuts), ``x, y, z`` (centre of the
+            measured cross-section, input coordinates), ``area`` (m²),
+            ``perimeter`` (m), ``girth_diameter``, ``area_diameter`` (m),
+            ``n_points``, ``n_synthetic`` (gap-filling points added),
+            ``gap_filled``, ``completeness``, ``coverage``,
+            ``detector_radius`` (m; twice or four times the default where the
+            default one got inside), ``closed``, ``error``.
+        rejected: Clusters not taken for trees, with ``x``, ``y`` (input
+            coordinates), ``n_points``, ``kind`` (``"stem_candidate"``: a
+            cluster in the detection band that failed the stem test;
+            ``"unassigned"``: a tall cluster no stem reaches) and ``reason``.
+        params: Every setting of the run.
+        versions: Versions of vdt, Python and the libraries.
+        timings: Seconds per stage.
+        labels: Per input point: ``tree_id`` (0: none), ``wood_leaf``
+            (:data:`WOOD_LEAF_CODES`) and ``slice_id`` (the ``section_id``
+            the point was measured in, 0: none).
+        source: The input: a path, or the in-memory cloud.
+        offset: The local frame's origin in input coordinates (m).
+    """
+
+    trees: pd.DataFrame
+    sections: pd.DataFrame
+    rejected: pd.DataFrame
+    params: dict[str, Any]
+    versions: dict[str, str]
+    timings: dict[str, float]
+    labels: dict[str, npt.NDArray[Any]] = field(repr=False)
+    source: Any = field(default=None, repr=False)
+    offset: FloatArray = field(default_factory=lambda: np.zeros(3))
+
+    def summary(self) -> str:
+        """A short text report: counts, timings and the trees table."""
+        t = self.trees
+        ok = int((t["status"] == "ok").sum()) if len(t) else 0
+        lines = [
+            f"{len(t)} trees detected, {ok} with a DBH; {len(self.sections)} sections measured; "
+            f"{len(self.rejected)} clusters not taken for trees",
+            "timings (s): " + ", ".join(f"{k} {v:.1f}" for k, v in self.timings.items()),
+        ]
+        if len(t):
+            cols = ["tree_id", "x", "y", "dbh", "dbh_circle", "height", "crown_base", "n_sections", "status"]
+            lines.append(t[cols].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+        return "\n".join(lines)
+
+    def write(self, outdir: str | os.PathLike[str], *, points: bool = True) -> dict[str, Path]:
+        """Writes ``trees.csv``, ``sections.csv``, ``rejected.csv``,
+        ``run.json`` and (``points=True``) a copy of the input points with
+        the extra dimensions ``tree_id``, ``wood_leaf`` and ``slice_id``
+        (named ``vdt_<name>`` if the input already has that name): a LAS/LAZ
+        input is copied record by record, other inputs become ``points.laz``.
+        Each file is written to a temporary name and renamed: whole or absent.
+        """
+        out = Path(outdir)
+        out.mkdir(parents=True, exist_ok=True)
+        paths = {
+            "trees": write_csv(self.trees, out / "trees.csv"),
+            "sections": write_csv(self.sections, out / "sections.csv"),
+            "rejected": write_csv(self.rejected, out / "rejected.csv"),
+        }
+        if points:
+            paths["points"] = _write_points(self, out)
+        run = {
+            "source": str(self.source) if isinstance(self.source, (str, os.PathLike)) else type(self.source).__name__,
+            "offset": [float(v) for v in self.offset],
+            "params": self.params, "versions": self.versions, "timings": self.timings,
+            "counts": {"trees": int(len(self.trees)), "sections": int(len(self.sections)),
+                       "rejected": int(len(self.rejected)), "points": int(len(self.labels["tree_id"]))},
+            "files": {k: p.name for k, p in paths.items()},
+        }
+        with atomic_path(out / "run.json") as tmp:
+            tmp.write_text(json.dumps(run, indent=2, default=_json_default))
+        paths["run"] = out / "run.json"
+        return paths
+
+
+def _json_default(v: Any) -> Any:
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, (np.floating,)):
+        return float(v)
+    if isinstance(v, (np.ndarray, tuple)):
+        return list(v)
+    return str(v)
+
+
+def _versions() -> dict[str, str]:
+    import laspy
+    import scipy
+    import sklearn
+
+    from . import __version__
+
+    return {"vdt": __version__, "python": sys.version.split()[0], "platform": platform.platform(),
+            "numpy": np.__version__, "scipy": scipy.__version__, "scikit-learn": sklearn.__version__,
+            "pandas": pd.__version__, "laspy": laspy.__version__}
+
+
+def _load(source: Any) -> tuple[PointCloud, bool]:
+    """The input as a cloud, and whether we own it (may modify it)."""
+    from .reading import read
+
+    if isinstance(source, (str, os.PathLike)):
+        return read(source), True
+    if isinstance(source, PointCloud):
+        return source, False
+    points = getattr(source, "points", None)
+    if isinstance(points, PointCloud):  # a simulator ScanResult
+        return points, False
+    raise TypeError(f"source must be a file path, a vdt.PointCloud or a simulated scan, got {type(source).__name__}")
+
+
+def _crown_base(xy: FloatArray, h: FloatArray, stem: Stem, centre_h: float, *, step: float = 0.25,
+                reach: float = 0.25) -> float:
+    """Lowest height where a tree's points reach out from its stem: the
+    first ``step`` band above breast height with a fifth of its points (and
+    10 at least) more than ``reach`` beyond the stem surface, lowered by
+    ``reach`` because a branch rises about that much before it is that far out
+    (it leaves the stem at 40 to 50 degrees). The stem surface is the
+    detection circle moved along the detected lean."""
+    c = np.array([stem.x, stem.y]) + np.outer(h - centre_h, stem.lean)
+    r = np.linalg.norm(xy - c, axis=1)
+    out = r > stem.diameter / 2 + reach
+    top = float(h.max()) if len(h) else 0.0
+    for lo in np.arange(1.0, top, step):
+        sel = (h >= lo) & (h < lo + step)
+        n = int(sel.sum())
+        k = int(out[sel].sum())
+        if n and k >= max(10, 0.2 * n):
+            return float(max(lo - reach, 1.3))
+    return top
+
+
+def _measure(xys: list[FloatArray], *, retries: int = 2, **options: Any) -> tuple[list[Any], list[float]]:
+    """The tape on every component; a slice the detector got into is
+    measured again with a detector twice as large, up to ``retries`` times.
+    The default detector is sized from the densest part of the outline, and
+    where one scanner stands close and the others far, the far side's scan
+    lines leave gaps it slips through. Returns the results and the
+    detector radius (m) each used."""
+    from .tape import default_params, measure_slices
+
+    results = measure_slices(xys, on_error="record", **options) if xys else []
+    used = [float("nan")] * len(xys)
+    for k, (xy, r) in enumerate(zip(xys, results)):
+        if r.closed or r.error:
+            used[k] = float(r.params.get("detector_radius", np.nan)) if r.params else float("nan")
+            continue
+        radius = float(default_params(xy)["detector_radius"])
+        for _ in range(retries):
+            radius *= 2.0
+            again = measure_slices([xy], on_error="record", detector_radius=radius,
+                                   **{k2: v for k2, v in options.items() if k2 != "progress"})[0]
+            if again.closed or again.error:
+                results[k] = again
+                break
+        used[k] = radius
+    return results, used
+
+
+def measure_plot(
+    source: str | os.PathLike[str] | PointCloud | Any,
+    *,
+    step: float = 0.5,
+    thickness: float = 0.05,
+    dbh_height: float = 1.3,
+    band: tuple[float, float] = (1.0, 1.6),
+    voxel: float = 0.08,
+    use_existing_ground: bool | Literal["auto"] = "auto",
+    method: Literal["walk", "limit"] = "walk",
+    noise: Literal["compensate", "denoise", "off"] = "compensate",
+    fill_gaps: bool | str = True,
+    wood_radius: float = 0.1,
+    jobs: int | None = None,
+    seed: int = 0,
+    progress: bool | None = None,
+) -> PlotResult:
+    """Measures every tree of a plot scan.
+
+    Stages: noise removal, ground (PMF or the file's class 2), DTM and
+    heights; stems found in ``band`` and every point given to a tree by
+    shortest paths; wood and leaf separation; per tree, the stem axis,
+    slices every ``step`` metres from 0.5 m up into the crown plus the DBH
+    slice, cut perpendicular to the axis and split by DBSCAN into the stem
+    and branch cuts; every component gap-filled where incomplete and
+    measured by the tape, all in one parallel call.
+
+    Args:
+        source: A LAS/LAZ/PLY/text/NPY path (:func:`vdt.read`), a
+            :class:`vdt.PointCloud`, or a simulated scan
+            (:meth:`vdt.synthetic.Scene.scan`). Metres.
+        step: Spacing of the slices along the stem (m).
+        thickness: Slice thickness along the axis (m).
+        dbh_height: Breast height along the stem (m).
+        band: Heights (m) searched for stems (:func:`vdt.segmentation.detect_stems`).
+        voxel: Graph cell (m) of the tree segmentation.
+        use_existing_ground: Use the file's ground class (see :func:`vdt.ground.ground_stage`).
+        method, noise, fill_gaps: The tape's (:func:`vdt.measure_slices`).
+        wood_radius: Neighbourhood (m) of the wood/leaf features.
+        jobs: Threads for the tape (default all cores); results do not depend on it.
+        seed: Seed of the stem fits and the tape.
+        progress: Progress bars on stderr (default: when it is a terminal).
+
+    Returns:
+        A :class:`PlotResult`.
+
+    Raises:
+        TypeError: A source of another kind.
+        ValueError: Unreadable files, no points, NaN coordinates, bad
+            settings, no ground found — each naming the problem. Failures of
+            single trees or slices do not raise: they are in the tables.
+    """
+    from tqdm.auto import tqdm
+
+    for name, v in (("step", step), ("thickness", thickness), ("dbh_height", dbh_height), ("voxel", voxel),
+                    ("wood_radius", wood_radius)):
+        if not (isinstance(v, (int, float, np.number)) and np.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a positive length in metres, got {v!r}")
+    if jobs is not None and (int(jobs) != jobs or jobs < 1):
+        raise ValueError(f"jobs must be a positive number of threads, got {jobs!r}")
+    show = sys.stderr.isatty() if progress is None else bool(progress)
+    params: dict[str, Any] = dict(step=step, thickness=thickness, dbh_height=dbh_height, band=tuple(band),
+                                  voxel=voxel, use_existing_ground=use_existing_ground, method=method,
+                                  noise=noise, fill_gaps=fill_gaps, wood_radius=wood_radius, jobs=jobs, seed=seed)
+    timings: dict[str, float] = {}
+    stages = tqdm(total=6, desc="vdt", unit="stage", disable=not show, leave=False)
+
+    def stage(name: str, t0: float) -> float:
+        t = time.perf_counter()
+        timings[name] = round(t - t0, 3)
+        stages.set_postfix_str(name)
+        stages.update(1)
+        return t
+
+    t = time.perf_counter()
+    t_start = t
+    cloud, owned = _load(source)
+    if len(cloud) == 0:
+        raise ValueError("the point cloud is empty: nothing to measure")
+    if not np.isfinite(cloud.xyz).all():
+        bad = int((~np.isfinite(cloud.xyz)).any(axis=1).sum())
+        raise ValueError(f"{bad} points have NaN or inf coordinates; remove them before measuring")
+    n_input = len(cloud)
+    offset = np.floor(cloud.xyz.min(axis=0))
+    if owned:
+        cloud.xyz -= offset
+        local = cloud
+    else:
+        local = PointCloud(cloud.xyz - offset, cloud.attributes, dict(cloud.meta))
+    extent = np.ptp(local.xyz, axis=0)
+    if extent[2] > 500 or max(extent[0], extent[1]) > 5000:
+        raise ValueError(f"the cloud spans {extent[0]:.0f} x {extent[1]:.0f} x {extent[2]:.0f} units: "
+                         "coordinates must be metres (convert feet or millimetres first) and a plot at most a few km")
+    t = stage("read", t)
+
+    g = ground_stage(local, use_existing=use_existing_ground)
+    kept_mask = g.kept if g.kept is not None else np.ones(n_input, bool)
+    kept_idx = np.flatnonzero(kept_mask)
+    dropped_idx = np.flatnonzero(~kept_mask)
+    dropped_xyz = local.xyz[dropped_idx]
+    del local, cloud
+    xyz, height = g.cloud.xyz, g.height
+    params["ground"] = g.params
+    t = stage("ground", t)
+
+    det = detect_stems(xyz, height, band=band, seed=seed)
+    seg = segment_trees(xyz, height, det, exclude=g.ground, voxel=voxel)
+    params["detection"], params["segmentation"] = det.params, seg.params
+    # the outlier filter is there for the ground's sake; sparse twig tips and
+    # crown tops it dropped still belong to the tree they touch
+    dropped_tree = _reattach(dropped_xyz, xyz, seg.tree_id, g.dtm, reach=2.0 * voxel)
+    params["segmentation"]["n_reattached"] = int((dropped_tree > 0).sum())
+    t = stage("segmentation", t)
+
+    tree_pts = np.flatnonzero(seg.tree_id > 0)
+    wood = np.zeros(len(xyz), bool)
+    if len(tree_pts):
+        wl = separate_wood(xyz[tree_pts], radius=wood_radius)
+        wood[tree_pts] = wl.wood
+        params["woodleaf"] = {k: v for k, v in wl.params.items() if k != "timings"}
+    t = stage("woodleaf", t)
+
+    # --- per tree: axis, slices, components -----------------------------
+    band_mid = 0.5 * (band[0] + band[1])
+    order = np.argsort(seg.tree_id, kind="stable")
+    bounds = np.searchsorted(seg.tree_id[order], np.arange(len(det.stems) + 2))
+    tree_rows: list[dict[str, Any]] = []
+    jobs_xy: list[FloatArray] = []
+    jobs_meta: list[dict[str, Any]] = []
+    slice_members: list[npt.NDArray[np.intp]] = []
+    for stem in tqdm(det.stems, desc="trees", unit="tree", disable=not show, leave=False):
+        idx = order[bounds[stem.tree_id]:bounds[stem.tree_id + 1]]
+        row = _tree_row(stem, idx, xyz, height, wood, offset)
+        try:
+            _slice_tree(stem, idx, xyz, height, wood, band_mid, step, thickness, dbh_height, row,
+                        jobs_xy, jobs_meta, slice_members)
+        except Exception as e:  # one bad tree must not cost the plot: record it, go on
+            row["status"], row["reason"] = "failed", f"{type(e).__name__}: {e}"
+        tree_rows.append(row)
+    for m, members in zip(jobs_meta, slice_members):
+        if m["kind"] == "stem":  # a stem section's points are wood, whatever their score
+            wood[members] = True
+    t = stage("slicing", t)
+
+    results, radii = _measure(jobs_xy, method=method, noise=noise, fill_gaps=fill_gaps, threads=jobs, seed=seed,
+                              progress=show)
+    sections = _sections_table(jobs_meta, jobs_xy, results, radii, offset)
+    _finish_trees(tree_rows, sections, jobs_meta, jobs_xy)
+    t = stage("tape", t)
+    stages.close()
+    timings["total"] = round(t - t_start, 3)
+
+    # --- per-point labels over the input --------------------------------
+    tree_id = np.zeros(n_input, np.int32)
+    tree_id[kept_idx] = seg.tree_id
+    tree_id[dropped_idx] = dropped_tree
+    wood_leaf = np.zeros(n_input, np.uint8)
+    code = np.where(seg.tree_id > 0, np.where(wood, WOOD_LEAF_CODES["wood"], WOOD_LEAF_CODES["leaf"]),
+                    WOOD_LEAF_CODES["not_tree"])
+    wood_leaf[kept_idx] = code
+    wood_leaf[dropped_idx[dropped_tree > 0]] = WOOD_LEAF_CODES["leaf"]
+    slice_id = np.zeros(n_input, np.int32)
+    for sid, members in zip(sections["section_id"].to_numpy() if len(sections) else [], slice_members):
+        slice_id[kept_idx[members]] = sid
+
+    rejected = pd.DataFrame(
+        [{"kind": "stem_candidate", **r} for r in det.rejected] + [{"kind": "unassigned", **r} for r in seg.unassigned],
+        columns=["kind", "x", "y", "n_points", "reason"] + (["z_min", "z_max"] if seg.unassigned else []),
+    )
+    if len(rejected):
+        rejected["x"] += offset[0]
+        rejected["y"] += offset[1]
+        for c in ("z_min", "z_max"):
+            if c in rejected:
+                rejected[c] += offset[2]
+    if (dropped_tree > 0).any():
+        on = dropped_tree > 0
+        dh = dropped_xyz[on, 2] - g.dtm.height(dropped_xyz[on, 0], dropped_xyz[on, 1])
+        top = np.full(len(det.stems) + 1, -np.inf)
+        np.maximum.at(top, dropped_tree[on], dh)
+        for row in tree_rows:
+            row["height"] = float(max(row["height"], top[row["tree_id"]]))
+            row["n_points"] += int((dropped_tree == row["tree_id"]).sum())
+    trees = pd.DataFrame(tree_rows, columns=_TREE_COLUMNS)
+    return PlotResult(trees, sections, rejected, params, _versions(), timings,
+                      {"tree_id": tree_id, "wood_leaf": wood_leaf, "slice_id": slice_id},
+                      source, offset)
+
+
+_TREE_COLUMNS = ["tree_id", "x", "y", "z", "x_dbh", "y_dbh", "dbh", "dbh_area", "dbh_circle", "dbh_completeness",
+                 "dbh_gap_filled", "height", "crown_base", "stem_top", "n_points", "n_wood", "n_sections",
+                 "status", "reason"]
+
+
+def _reattach(points: FloatArray, xyz: FloatArray, tree_id: npt.NDArray[np.int32], dtm: Any, *,
+              reach: float, min_height: float = 0.3) -> npt.NDArray[np.int32]:
+    """Tree of each of ``points``: that of the nearest tree point within
+    ``reach`` (m), if the point is ``min_height`` above the terrain; else 0."""
+    from scipy.spatial import cKDTree
+
+    out = np.zeros(len(points), np.int32)
+    on_tree = np.flatnonzero(tree_id > 0)
+    if not len(points) or not len(on_tree):
+        return out
+    up = np.flatnonzero(points[:, 2] - dtm.height(points[:, 0], points[:, 1]) >= min_height)
+    d, j = cKDTree(xyz[on_tree]).query(points[up], distance_upper_bound=reach, workers=-1)
+    hit = np.isfinite(d)
+    out[up[hit]] = tree_id[on_tree[j[hit]]]
+    return out
+
+
+def _tree_row(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: FloatArray, wood: npt.NDArray[np.bool_],
+              offset: FloatArray) -> dict[str, Any]:
+    return {
+        "tree_id": stem.tree_id, "x": np.nan, "y": np.nan, "z": np.nan,
+        "x_dbh": stem.x + offset[0], "y_dbh": stem.y + offset[1],
+        "dbh": np.nan, "dbh_area": np.nan, "dbh_circle": np.nan, "dbh_completeness": "", "dbh_gap_filled": False,
+        "height": float(height[idx].max()) if len(idx) else np.nan, "crown_base": np.nan, "stem_top": np.nan,
+        "n_points": int(len(idx)), "n_wood": int(wood[idx].sum()), "n_sections": 0,
+        "status": "ok", "reason": "", "_offset": offset,
+    }
+
+
+def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: FloatArray,
+                wood: npt.NDArray[np.bool_], band_mid: float, step: float, thickness: float, dbh_height: float,
+                row: dict[str, Any], jobs_xy: list[FloatArray], jobs_meta: list[dict[str, Any]],
+                members: list[npt.NDArray[np.intp]]) -> None:
+    """Axis, slices and components of one tree; appends its slice components
+    to the batch (all of a tree's or none, so a failure leaves no half tree).
+
+    Below the crown base the stem axis is a smooth fit (:func:`vdt.slicing.stem_axis`);
+    above it branches pull such a fit about, so the stem is followed slice
+    by slice instead (:func:`vdt.slicing.track`)."""
+    p, h = xyz[idx], height[idx]
+    cb = _crown_base(p[:, :2], h, stem, band_mid)
+    row["crown_base"] = cb
+    radius = stem.diameter / 2
+    # the stem: a corridor round the detected stem line, widening upwards for sweep
+    c = np.array([stem.x, stem.y]) + np.outer(h - band_mid, stem.lean)
+    r = np.linalg.norm(p[:, :2] - c, axis=1)
+    corridor = r <= 1.5 * radius + 0.1 + 0.1 * np.maximum(h - band_mid, 0.0)
+    w = wood[idx]
+    top = max(cb, dbh_height + step)
+    sel = corridor & w & (h <= top + 0.25)
+    if sel.sum() < 100:
+        sel = corridor & (h <= top + 0.25)
+        row["reason"] = _join(row["reason"], "few wood points on the stem: axis from all points")
+    axis = slicing.stem_axis(p[sel], h[sel], max_height=top)
+    row["x"], row["y"], row["z"] = axis.point(0.0)[0] + row["_offset"]
+    # the stem corridor counts whatever the wood/leaf score says: the score
+    # is least sure on the stem just below and in the crown (leaves around,
+    # few points), and the slices' components sort stem from the rest anyway
+    wi = np.flatnonzero(w | corridor)
+    near = wi[r[wi] <= 2.0 * radius + 0.5 + 0.1 * np.maximum(h[wi] - band_mid, 0.0)]
+    new_xy: list[FloatArray] = []
+    new_meta: list[dict[str, Any]] = []
+    new_members: list[npt.NDArray[np.intp]] = []
+
+    def add(sl: slicing.Slice, point_index: npt.NDArray[np.intp], piece: npt.NDArray[np.intp] | None,
+            axis_height: float) -> None:
+        in_piece = np.zeros(len(sl.xy), bool)
+        pieces: list[tuple[bool, npt.NDArray[np.intp]]] = []
+        if piece is not None:
+            in_piece[piece] = True
+            pieces.append((True, piece))
+        pieces += [(False, g) for g in slicing.components(sl.xy)
+                   if len(g) >= MIN_COMPONENT_POINTS and not in_piece[g].any()]
+        comp = 1
+        for is_stem, g in pieces:
+            new_xy.append(np.ascontiguousarray(sl.xy[g]))
+            new_meta.append({"tree_id": stem.tree_id, "s": sl.s, "height": axis_height,
+                             "is_dbh": sl.is_dbh and is_stem, "kind": "stem" if is_stem else "branch",
+                             "component": 0 if is_stem else comp, "centre": sl.centre, "u": sl.u, "v": sl.v})
+            new_members.append(idx[point_index[sl.index[g]]])
+            comp += 0 if is_stem else 1
+
+    slices = slicing.cut_slices(p[near], h[near], axis, step=step, thickness=thickness, start=step,
+                                dbh_height=dbh_height, max_radius=2.0 * radius + 0.3)
+    last = None
+    for sl in slices:
+        if len(sl.xy) < MIN_COMPONENT_POINTS:
+            continue
+        piece = slicing.stem_component(sl.xy, slicing.components(sl.xy), radius)
+        add(sl, near, piece, float(axis.height(sl.s)[0]))
+        if piece is not None and not sl.is_dbh:
+            centre2, rad = slicing._centre_radius(sl.xy[piece])
+            last = (sl, sl.centre + centre2[0] * sl.u + centre2[1] * sl.v, rad)
+    if last is not None:
+        sl, start, rad = last
+        for tsl, piece in slicing.track(p[wi], start, sl.tangent, rad, step=step, thickness=thickness, s0=sl.s):
+            add(tsl, wi, piece, float(tsl.centre[2] - axis.base_z))
+    jobs_xy.extend(new_xy)
+    jobs_meta.extend(new_meta)
+    members.extend(new_members)
+
+
+_SECTION_COLUMNS = ["section_id", "tree_id", "s", "height", "is_dbh", "kind", "component", "x", "y", "z", "area",
+                    "perimeter", "girth_diameter", "area_diameter", "n_points", "n_synthetic", "gap_filled",
+                    "completeness", "coverage", "detector_radius", "closed", "error"]
+
+
+def _sections_table(meta: list[dict[str, Any]], xys: list[FloatArray], results: list[Any], radii: list[float],
+                    offset: FloatArray) -> pd.DataFrame:
+    rows = []
+    for sid, (m, xy, res, radius) in enumerate(zip(meta, xys, results, radii), start=1):
+        closed = bool(res.closed)
+        cx, cy = res.centre if closed else tuple(np.mean(xy, axis=0))
+        centre = m["centre"] + cx * m["u"] + cy * m["v"] + offset
+        gf = res.gap_fill
+        comp = gf.completeness if gf is not None else None
+        rows.append({
+            "section_id": sid, "tree_id": m["tree_id"], "s": m["s"], "height": m["height"], "is_dbh": m["is_dbh"],
+            "kind": m["kind"], "component": m["component"], "x": centre[0], "y": centre[1], "z": centre[2],
+            "area": res.area if closed else np.nan, "perimeter": res.perimeter if closed else np.nan,
+            "girth_diameter": res.girth_diameter if closed else np.nan,
+            "area_diameter": res.area_diameter if closed else np.nan,
+            "n_points": int(len(xy)), "n_synthetic": int(gf.n_synthetic) if gf is not None else 0,
+            "gap_filled": bool(gf is not None and gf.n_synthetic > 0),
+            "completeness": comp.grade if comp is not None else "",
+            "coverage": comp.coverage if comp is not None else np.nan,
+            "detector_radius": radius, "closed": closed,
+            "error": res.error or ("" if closed else "the detector got inside: not closed"),
+        })
+    return pd.DataFrame(rows, columns=_SECTION_COLUMNS)
+
+
+def _finish_trees(rows: list[dict[str, Any]], sections: pd.DataFrame, meta: list[dict[str, Any]],
+                  xys: list[FloatArray]) -> None:
+    from .reference import fit_circle
+
+    by_tree = {tid: g for tid, g in sections.groupby("tree_id")} if len(sections) else {}
+    xy_by_id = dict(zip(sections["section_id"], xys)) if len(sections) else {}
+    for row in rows:
+        row.pop("_offset", None)
+        if row["status"] == "failed":
+            continue
+        sec = by_tree.get(row["tree_id"])
+        if sec is None or not len(sec):
+            row["status"], row["reason"] = "no_dbh", _join(row["reason"], "no slice with enough wood points")
+            continue
+        stem = sec[sec["kind"] == "stem"]
+        row["n_sections"] = int(len(stem))
+        row["stem_top"] = float(stem["s"].max()) if len(stem) else np.nan
+        d = stem[stem["is_dbh"]]
+        if not len(d):
+            row["status"], row["reason"] = "no_dbh", _join(row["reason"], "no stem component in the DBH slice")
+            continue
+        d = d.iloc[0]
+        row["x_dbh"], row["y_dbh"] = d["x"], d["y"]
+        row["dbh_completeness"], row["dbh_gap_filled"] = d["completeness"], bool(d["gap_filled"])
+        try:
+            row["dbh_circle"] = 2.0 * fit_circle(xy_by_id[d["section_id"]], method="lm").radius
+        except Exception as e:  # the tape may still have it: note and go on
+            row["reason"] = _join(row["reason"], f"circle fit failed: {e}")
+        if not d["closed"]:
+            row["status"], row["reason"] = "no_dbh", _join(row["reason"], f"DBH slice not measured: {d['error']}")
+            continue
+        row["dbh"], row["dbh_area"] = d["girth_diameter"], d["area_diameter"]
+
+
+def _join(a: str, b: str) -> str:
+    return f"{a}; {b}" if a else b
+
+
+def _write_points(result: PlotResult, out: Path) -> Path:
+    """The input's points with the labels as extra dimensions."""
+    import laspy
+
+    src = result.source
+    labels = result.labels
+    if isinstance(src, (str, os.PathLike)) and Path(src).suffix.lower() in (".las", ".laz"):
+        path = out / f"points{Path(src).suffix.lower()}"
+        with laspy.open(src) as reader:
+            header = reader.header
+            existing = set(header.point_format.dimension_names)
+            names = {k: (k if k not in existing else f"vdt_{k}") for k in labels}
+            # a copy: adding dimensions to the reader's own format would change how it reads
+            new_header = laspy.LasHeader(point_format=copy.deepcopy(header.point_format), version=header.version)
+            new_header.offsets, new_header.scales = header.offsets, header.scales
+            for vlr in header.vlrs:
+                if not isinstance(vlr, laspy.vlrs.known.ExtraBytesVlr):
+                    new_header.vlrs.append(vlr)
+            new_header.add_extra_dims([laspy.ExtraBytesParams(name=names[k], type=v.dtype.type)
+                                       for k, v in labels.items()])
+            with atomic_path(path) as tmp:
+                with laspy.open(tmp, mode="w", header=new_header) as writer:
+                    start = 0
+                    for chunk in reader.chunk_iterator(1_000_000):
+                        rec = laspy.ScaleAwarePointRecord.zeros(len(chunk), header=new_header)
+                        for name in chunk.point_format.dimension_names:
+                            rec[name] = chunk[name]
+                        for k, v in labels.items():
+                            rec[names[k]] = v[start:start + len(chunk)]
+                        writer.write_points(rec)
+                        start += len(chunk)
+        return path
+    if isinstance(src, (str, os.PathLike)):
+        from .reading import read
+
+        cloud = read(src)
+    else:
+        cloud, _ = _load(src)
+    attrs = dict(cloud.attributes)
+    for k, v in labels.items():
+        attrs[k if k not in attrs else f"vdt_{k}"] = v
+    return PointCloud(cloud.xyz, attrs, dict(cloud.meta)).write(out / "points.laz")

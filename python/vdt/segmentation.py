@@ -1,0 +1,432 @@
+"""Segmentation: finding the trees of a plot and giving every point to one
+(issue 5, stage 3).
+
+:func:`detect_stems` looks for stems in a band of heights around breast
+height, where a stem is a near-vertical surface seen as an arc or ring and
+little else is in the way; :func:`segment_trees` then grows every detected
+stem through the rest of the cloud along shortest paths (scipy's Dijkstra on
+a voxel graph), so crown points go to the stem they are best connected to,
+not merely the nearest one. Whatever is neither a stem nor reachable from
+one is reported, never silently dropped: rejected candidates with their
+reason, and tall unassigned clusters that may be trees whose stem was hidden.
+
+All lengths are metres, in the coordinates of the points given.
+
+Example:
+    >>> import numpy as np
+    >>> from vdt.segmentation import detect_stems
+    >>> rng = np.random.default_rng(0)
+    >>> t = rng.uniform(0, 2 * np.pi, 4000); z = rng.uniform(0.9, 1.7, 4000)
+    >>> stem = np.c_[3 + 0.15 * np.cos(t), 4 + 0.15 * np.sin(t), z]
+    >>> found = detect_stems(stem, stem[:, 2])
+    >>> len(found.stems), round(found.stems[0].diameter, 2)
+    (1, 0.3)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from scipy import ndimage, sparse
+from scipy.sparse import csgraph
+from scipy.spatial import cKDTree
+
+__all__ = ["Stem", "StemDetection", "Segmentation", "detect_stems", "segment_trees"]
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+#: ``tree_id`` of points that belong to no tree (ground, unreachable clutter).
+UNASSIGNED = 0
+
+
+@dataclass(frozen=True)
+class Stem:
+    """One stem found in the detection band.
+
+    Attributes:
+        tree_id: 1, 2, ... in order of detection (west to east, then south to north).
+        x, y: Centre of the circle fitted to the band's points (m), at the
+            band's middle height.
+        diameter: That circle's diameter (m), a first guess, not the measurement.
+        n_points: Points of the stem's cluster in the band.
+        inlier_fraction: Share of them within the fit's tolerance of the circle.
+        lean: ``(dx/dh, dy/dh)``, the stem's slope through the band (0 for vertical).
+        index: Indices (into the points given) of the cluster's points near
+            the circle: the seeds :func:`segment_trees` grows from.
+    """
+
+    tree_id: int
+    x: float
+    y: float
+    diameter: float
+    n_points: int
+    inlier_fraction: float
+    lean: tuple[float, float]
+    index: npt.NDArray[np.intp] = field(repr=False)
+
+
+@dataclass(frozen=True)
+class StemDetection:
+    """What :func:`detect_stems` found.
+
+    Attributes:
+        stems: Accepted stems.
+        rejected: One dict per cluster not taken for a stem: ``x``, ``y``
+            (its centroid, m), ``n_points``, ``reason``.
+        params: The settings used.
+    """
+
+    stems: list[Stem]
+    rejected: list[dict[str, Any]]
+    params: dict[str, Any]
+
+
+def _check_xyz_height(xyz: npt.ArrayLike, height: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
+    p = np.asarray(xyz, dtype=float)
+    h = np.asarray(height, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"xyz must have shape (n, 3) in metres, got {p.shape}")
+    if h.shape != (len(p),):
+        raise ValueError(f"height must have one value per point, got shape {h.shape} for {len(p)} points")
+    if not (np.isfinite(p).all() and np.isfinite(h).all()):
+        raise ValueError("xyz and height must be finite (no NaN or inf); drop or repair those points first")
+    return p, h
+
+
+def _lean(xy: FloatArray, hz: FloatArray, layers: FloatArray) -> FloatArray:
+    """Slope ``(dx/dh, dy/dh)`` of a stem through a band, from a robust line
+    (Theil-Sen) through the centres of circles fitted layer by layer;
+    zero when fewer than three layers can be fitted, at most 30 degrees."""
+    from scipy.stats import theilslopes
+
+    from .reference import fit_circle
+
+    mids, centres = [], []
+    for a, b in zip(layers[:-1], layers[1:]):
+        sel = (hz >= a) & (hz < b)
+        if sel.sum() < 15:
+            continue
+        try:
+            c = np.asarray(fit_circle(xy[sel], method="pratt").centre)
+        except Exception:  # a degenerate layer: its median will do
+            c = np.median(xy[sel], axis=0)
+        if not np.isfinite(c).all():
+            c = np.median(xy[sel], axis=0)
+        mids.append(0.5 * (a + b))
+        centres.append(c)
+    if len(mids) < 3:
+        return np.zeros(2)
+    c = np.array(centres)
+    slope = np.array([theilslopes(c[:, d], mids)[0] for d in range(2)])
+    norm = float(np.hypot(*slope))
+    limit = np.tan(np.radians(30.0))
+    return slope * (limit / norm) if norm > limit else slope
+
+
+def _stem_test(xy: FloatArray, hz: FloatArray, band: tuple[float, float], *, min_diameter: float,
+               max_diameter: float, min_inliers: float, seed: int) -> tuple[dict[str, Any] | None, str]:
+    """Fits a circle to one band cluster and says whether it is a stem."""
+    from .reference import fit_circle
+
+    layers = np.linspace(band[0], band[1], 7)
+    counts = np.histogram(hz, layers)[0]
+    if (counts >= 3).sum() < 4:
+        return None, f"not vertical: points in only {(counts >= 3).sum()} of 6 height layers of the band"
+    # a leaning stem smears across a thick band: take the lean out first,
+    # from per-layer centres, so the circle is fitted to one cross-section
+    slope = _lean(xy, hz, layers)
+    xy = xy - slope * (hz - 0.5 * (band[0] + band[1]))[:, None]
+    sub = xy
+    if len(sub) > 3000:  # an even subsample: the fit needs the shape, not every point
+        sub = xy[np.linspace(0, len(xy) - 1, 3000).astype(int)]
+    span = float(np.max(np.ptp(sub, axis=0)))
+    try:
+        f = fit_circle(sub, method="ransac", threshold=max(0.005, 0.02 * span), seed=seed)
+    except Exception as e:  # collinear or too few: not a stem, and say why
+        return None, f"no circle fits: {e}"
+    d = 2.0 * f.radius
+    if not (f.converged and np.isfinite(d)):
+        return None, "no circle fits: the fit did not converge"
+    if d < min_diameter:
+        return None, f"too thin: circle diameter {d * 100:.1f} cm < min_diameter {min_diameter * 100:.1f} cm"
+    if d > max_diameter:
+        return None, f"too wide: circle diameter {d:.2f} m > max_diameter {max_diameter:.2f} m"
+    c = np.asarray(f.centre)
+    r = np.linalg.norm(xy - c, axis=1)
+    tol = max(0.01, 0.1 * f.radius)
+    near = np.abs(r - f.radius) < tol
+    frac = float(near.mean())
+    if frac < min_inliers:
+        return None, (f"not a stem surface: only {frac:.0%} of the points lie within {tol * 100:.1f} cm of "
+                      f"the best circle (min_inliers={min_inliers:.0%})")
+    return {"x": float(c[0]), "y": float(c[1]), "diameter": d, "near": near, "frac": frac,
+            "lean": (float(slope[0]), float(slope[1]))}, ""
+
+
+def detect_stems(
+    xyz: npt.ArrayLike,
+    height: npt.ArrayLike,
+    *,
+    band: tuple[float, float] = (1.0, 1.6),
+    cell: float = 0.02,
+    min_points: int = 50,
+    min_diameter: float = 0.03,
+    max_diameter: float = 2.0,
+    min_inliers: float = 0.25,
+    seed: int = 0,
+) -> StemDetection:
+    """Finds stems in a band of heights above the ground.
+
+    The band's points are binned on a 2D grid of ``cell`` metres; occupied
+    cells that touch (after closing one-cell gaps) form a cluster, and a
+    cluster is a stem when its points stand through the band (at least four
+    of six height layers hold points) and a RANSAC circle of plausible
+    diameter has at least ``min_inliers`` of them near it. Clusters that fail
+    are returned with the reason.
+
+    Args:
+        xyz: Points ``(n, 3)`` (m), ground removed or not (ground lies below the band).
+        height: Their heights above the terrain ``(n,)`` (m).
+        band: Lowest and highest height (m) of the search band.
+        cell: Grid cell (m) for clustering; stems closer than about two cells merge.
+        min_points: Fewest band points for a cluster to be tested.
+        min_diameter, max_diameter: Plausible stem diameters (m).
+        min_inliers: Least share of the cluster near its circle (branches,
+            leaves and understory in the band lower it; a shrub is far below).
+        seed: Seed of the RANSAC fits.
+
+    Returns:
+        A :class:`StemDetection`; stems numbered 1, 2, ... by position.
+
+    Raises:
+        ValueError: Bad shapes, NaN, a band not increasing, non-positive sizes.
+    """
+    p, h = _check_xyz_height(xyz, height)
+    lo, hi = float(band[0]), float(band[1])
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0 <= lo < hi):
+        raise ValueError(f"band must be (low, high) heights in metres with 0 <= low < high, got {band}")
+    for name, v in (("cell", cell), ("min_diameter", min_diameter), ("max_diameter", max_diameter)):
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a positive length in metres, got {v}")
+    if not 0.0 <= min_inliers <= 1.0:
+        raise ValueError(f"min_inliers must be a fraction in [0, 1], got {min_inliers}")
+    params = dict(band=(lo, hi), cell=cell, min_points=min_points, min_diameter=min_diameter,
+                  max_diameter=max_diameter, min_inliers=min_inliers, seed=seed)
+    in_band = np.flatnonzero((h >= lo) & (h <= hi))
+    if len(in_band) == 0:
+        return StemDetection([], [], params)
+    xy = p[in_band, :2]
+    origin = xy.min(axis=0)
+    ij = np.floor((xy - origin) / cell).astype(np.int64)
+    shape = tuple(ij.max(axis=0) + 1)
+    if shape[0] * shape[1] > 400_000_000:
+        raise ValueError(f"the detection band spans {shape[0] * cell:.0f} m x {shape[1] * cell:.0f} m: "
+                         f"too large a grid at cell={cell} m; check the units (metres?) or tile the plot")
+    occupied = np.zeros(shape, bool)
+    occupied[ij[:, 0], ij[:, 1]] = True
+    # closing bridges the one-cell holes between scan lines on a sparse stem
+    closed = ndimage.binary_closing(occupied, structure=np.ones((3, 3), bool)) | occupied
+    labels, n = ndimage.label(closed, structure=np.ones((3, 3), bool))
+    lab = labels[ij[:, 0], ij[:, 1]]
+    order = np.argsort(lab, kind="stable")
+    bounds = np.searchsorted(lab[order], np.arange(1, n + 2))
+    found: list[dict[str, Any]] = []
+    rejected: list[dict[str, Any]] = []
+    for k in range(n):
+        idx = order[bounds[k]:bounds[k + 1]]
+        if len(idx) == 0:
+            continue
+        cxy = xy[idx]
+        if len(idx) < min_points:
+            # single stray returns are the norm, not news: report only clusters of some size
+            if len(idx) >= 10:
+                rejected.append({"x": float(cxy[:, 0].mean()), "y": float(cxy[:, 1].mean()), "n_points": int(len(idx)),
+                                 "reason": f"too few points in the band ({len(idx)} < min_points={min_points})"})
+            continue
+        res, why = _stem_test(cxy, h[in_band[idx]], (lo, hi), min_diameter=min_diameter,
+                              max_diameter=max_diameter, min_inliers=min_inliers, seed=seed)
+        if res is None:
+            rejected.append({"x": float(cxy[:, 0].mean()), "y": float(cxy[:, 1].mean()),
+                             "n_points": int(len(idx)), "reason": why})
+            continue
+        res["index"] = in_band[idx[res.pop("near")]]
+        res["n_points"] = int(len(idx))
+        found.append(res)
+    found.sort(key=lambda r: (round(r["x"], 1), r["y"]))
+    stems = [Stem(k + 1, r["x"], r["y"], r["diameter"], r["n_points"], r["frac"], r["lean"], r["index"])
+             for k, r in enumerate(found)]
+    return StemDetection(stems, rejected, params)
+
+
+@dataclass(frozen=True)
+class Segmentation:
+    """What :func:`segment_trees` did.
+
+    Attributes:
+        tree_id: Per point, the tree it belongs to (``Stem.tree_id``), or
+            :data:`UNASSIGNED` (0) for ground and points no stem reaches.
+        path_length: Per point, the shortest-path length (m) from its tree's
+            stem seeds through the voxel graph (``inf`` if unassigned); a
+            point's height along its tree, for later stages.
+        unassigned: One dict per cluster of unassigned points at least
+            ``report_height`` tall: ``x``, ``y`` (centroid, m), ``z_min``,
+            ``z_max``, ``n_points``, ``reason``. These may be trees whose
+            stem was hidden in the detection band.
+        params: The settings used, and counts.
+    """
+
+    tree_id: npt.NDArray[np.int32]
+    path_length: FloatArray
+    unassigned: list[dict[str, Any]]
+    params: dict[str, Any]
+
+
+def _voxelise(p: FloatArray, size: float) -> tuple[FloatArray, IntArray]:
+    key = np.floor((p - p.min(axis=0)) / size).astype(np.int64)
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.ravel()
+    counts = np.bincount(inverse)
+    centroid = np.stack([np.bincount(inverse, p[:, d]) / counts for d in range(3)], axis=1)
+    return centroid, inverse
+
+
+def segment_trees(
+    xyz: npt.ArrayLike,
+    height: npt.ArrayLike,
+    stems: StemDetection | list[Stem],
+    *,
+    exclude: npt.ArrayLike | None = None,
+    voxel: float = 0.08,
+    max_gap: float = 0.5,
+    report_height: float = 2.0,
+) -> Segmentation:
+    """Gives every point to a tree by shortest paths from the detected stems.
+
+    Points (less ``exclude``, typically the ground) are thinned to ``voxel``
+    cells; cells whose centroids lie within ``1.8 voxel`` are joined by an
+    edge as long as their distance, and Dijkstra's algorithm from all stems'
+    seed cells at once gives each cell to the stem with the shortest path to
+    it. Cells that no path reaches (occlusion cuts a crown off) are given to
+    the nearest reached tree across a gap of at most ``max_gap``; the rest
+    stay unassigned, and clusters of them taller than ``report_height`` are
+    reported as possible undetected trees.
+
+    Args:
+        xyz: Points ``(n, 3)`` (m).
+        height: Heights above the terrain ``(n,)`` (m).
+        stems: From :func:`detect_stems`.
+        exclude: Mask of points to leave out (ground); they stay unassigned.
+        voxel: Graph cell (m): coarser is faster and bridges more occlusion.
+        max_gap: Largest jump (m) from a cut-off cluster to a tree.
+        report_height: Vertical extent (m) of an unassigned cluster worth reporting.
+
+    Raises:
+        ValueError: Bad shapes, NaN, non-positive sizes, a mask of the wrong length.
+    """
+    p, h = _check_xyz_height(xyz, height)
+    for name, v in (("voxel", voxel), ("max_gap", max_gap)):
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a positive length in metres, got {v}")
+    stem_list = stems.stems if isinstance(stems, StemDetection) else list(stems)
+    keep = np.ones(len(p), bool)
+    if exclude is not None:
+        ex = np.asarray(exclude, bool)
+        if ex.shape != (len(p),):
+            raise ValueError(f"exclude must be a mask of {len(p)} points, got shape {ex.shape}")
+        keep &= ~ex
+    tree_id = np.full(len(p), UNASSIGNED, np.int32)
+    path_length = np.full(len(p), np.inf)
+    params: dict[str, Any] = dict(voxel=voxel, max_gap=max_gap, report_height=report_height)
+    kept = np.flatnonzero(keep)
+    if len(kept) == 0 or not stem_list:
+        params.update(n_cells=0, n_bridged=0)
+        return Segmentation(tree_id, path_length, _report(p, h, kept, np.zeros(len(kept), bool), voxel,
+                                                          report_height), params)
+    cells, inverse = _voxelise(p[kept], voxel)
+    kd = cKDTree(cells)
+    pairs = kd.query_pairs(1.8 * voxel, output_type="ndarray")
+    w = np.linalg.norm(cells[pairs[:, 0]] - cells[pairs[:, 1]], axis=1)
+    # a zero-length edge would read as "no edge" in a sparse matrix
+    w = np.maximum(w, 1e-6)
+    graph = sparse.coo_matrix((w, (pairs[:, 0], pairs[:, 1])), shape=(len(cells), len(cells))).tocsr()
+
+    # seed cells: each stem's seed points' cells, first stem wins a shared cell
+    pos = np.full(len(p), -1, np.int64)
+    pos[kept] = np.arange(len(kept))
+    seed_cells, seed_tree = [], []
+    taken: set[int] = set()
+    for s in stem_list:
+        c = np.unique(inverse[pos[s.index][pos[s.index] >= 0]])
+        c = np.array([v for v in c if v not in taken], np.int64)
+        taken.update(c.tolist())
+        seed_cells.append(c)
+        seed_tree.append(np.full(len(c), s.tree_id, np.int32))
+    sc = np.concatenate(seed_cells) if seed_cells else np.zeros(0, np.int64)
+    st = np.concatenate(seed_tree) if seed_tree else np.zeros(0, np.int32)
+    cell_tree = np.full(len(cells), UNASSIGNED, np.int32)
+    cell_dist = np.full(len(cells), np.inf)
+    if len(sc):
+        dist, _, sources = csgraph.dijkstra(graph, directed=False, indices=sc, min_only=True,
+                                            return_predecessors=True)
+        reached = np.isfinite(dist)
+        lookup = dict(zip(sc.tolist(), st.tolist()))
+        cell_tree[reached] = [lookup[int(v)] for v in sources[reached]]
+        cell_dist[reached] = dist[reached]
+    n_bridged = 0
+    # crowns cut off by occlusion: hop to the nearest reached cell, whole
+    # clusters at a time so a cluster is not split between trees
+    lost = cell_tree == UNASSIGNED
+    if lost.any() and (~lost).any():
+        sub = graph[lost][:, lost]
+        ncomp, comp = csgraph.connected_components(sub, directed=False)
+        lost_idx = np.flatnonzero(lost)
+        reached_kd = cKDTree(cells[~lost])
+        reached_idx = np.flatnonzero(~lost)
+        d, j = reached_kd.query(cells[lost_idx], distance_upper_bound=max_gap)
+        best = np.full(ncomp, np.inf)
+        np.minimum.at(best, comp, d)
+        for c in np.flatnonzero(np.isfinite(best)):
+            members = lost_idx[comp == c]
+            k = int(np.argmin(np.where(comp == c, d, np.inf)))
+            target = reached_idx[j[k]]
+            cell_tree[members] = cell_tree[target]
+            cell_dist[members] = cell_dist[target] + d[k]
+            n_bridged += len(members)
+    tree_id[kept] = cell_tree[inverse]
+    path_length[kept] = cell_dist[inverse]
+    params.update(n_cells=int(len(cells)), n_edges=int(len(pairs)), n_bridged=int(n_bridged))
+    unassigned_mask = cell_tree[inverse] == UNASSIGNED
+    return Segmentation(tree_id, path_length, _report(p, h, kept, unassigned_mask, voxel, report_height), params)
+
+
+def _report(p: FloatArray, h: FloatArray, kept: npt.NDArray[np.intp], unassigned: npt.NDArray[np.bool_],
+            voxel: float, report_height: float) -> list[dict[str, Any]]:
+    """Clusters of unassigned points tall enough to be missed trees."""
+    idx = kept[unassigned] if len(kept) else kept
+    if len(idx) == 0:
+        return []
+    cells, inverse = _voxelise(p[idx], voxel)
+    pairs = cKDTree(cells).query_pairs(1.8 * voxel, output_type="ndarray")
+    g = sparse.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(cells),) * 2)
+    _, comp = csgraph.connected_components(g, directed=False)
+    lab = comp[inverse]
+    out = []
+    order = np.argsort(lab, kind="stable")
+    bounds = np.searchsorted(lab[order], np.arange(lab.max() + 2))
+    for c in range(lab.max() + 1):
+        members = idx[order[bounds[c]:bounds[c + 1]]]
+        if len(members) == 0:
+            continue
+        hh = h[members]
+        if hh.max() - hh.min() < report_height:
+            continue
+        out.append({"x": float(p[members, 0].mean()), "y": float(p[members, 1].mean()),
+                    "z_min": float(p[members, 2].min()), "z_max": float(p[members, 2].max()),
+                    "n_points": int(len(members)),
+                    "reason": (f"{hh.max() - hh.min():.1f} m tall cluster no detected stem reaches: "
+                               f"a tree whose stem was not found in the detection band?")})
+    return out

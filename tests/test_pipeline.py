@@ -1,0 +1,173 @@
+"""The plot pipeline on a simulated plot with known truth, its outputs, and
+its behaviour on bad input and on trees that fail."""
+
+import json
+
+import laspy
+import numpy as np
+import pandas as pd
+import pytest
+
+import vdt
+from vdt import pipeline
+from vdt.cli import main
+from vdt.synthetic import plot
+
+
+@pytest.fixture(scope="module")
+def scan():
+    # one row of four 5-year trees, five scanners, 4 mrad: ~1.4 M points
+    return plot("rubber-5y", seed=3, n_trees=4).scan(resolution=4e-3, seed=3)
+
+
+@pytest.fixture(scope="module")
+def result(scan):
+    return vdt.measure_plot(scan, progress=False)
+
+
+def _match(result, truth):
+    t = result.trees
+    out = []
+    for _, tr in truth.iterrows():
+        d = np.hypot(t["x"] - tr["x"], t["y"] - tr["y"])
+        out.append((tr, t.loc[d.idxmin()], float(d.min())))
+    return out
+
+
+def test_every_tree_found_once_with_its_dbh(scan, result):
+    truth = scan.truth.trees
+    assert len(result.trees) == len(truth) == 4
+    matches = _match(result, truth)
+    assert len({int(got["tree_id"]) for _, got, _ in matches}) == 4  # one to one: no false or doubled trees
+    for tr, got, off in matches:
+        assert off < 0.03  # stem base within 3 cm
+        assert got["status"] == "ok", got["reason"]
+        assert got["dbh"] == pytest.approx(tr["dbh"], abs=0.01)
+        # (sparse twig tips at the top are dropped as noise by the outlier
+        # filter: the height is short by up to half a metre at 4 mrad)
+        assert tr["height"] - 0.6 < got["height"] < tr["height"] + 0.1
+        assert got["n_points"] > 10_000
+
+
+def test_stem_sections_every_half_metre_up_to_the_crown_base(scan, result):
+    truth_sec = scan.truth.sections
+    for tr, got, _ in _match(result, scan.truth.trees):
+        sec = result.sections[(result.sections.tree_id == got["tree_id"]) & (result.sections.kind == "stem")]
+        need = np.arange(0.5, tr["crown_base_height"] + 1e-9, 0.5)
+        assert set(np.round(need, 3)) <= set(np.round(sec["s"], 3))
+        assert sec["closed"].all()
+        # centres and diameters against the true sections at the same arc length
+        ts = truth_sec[(truth_sec.tree_id == tr["tree_id"]) & truth_sec.kind.isin(["stem", "dbh"])]
+        ts = ts.assign(s=ts["s"].round(3)).drop_duplicates("s").set_index("s")
+        for _, row in sec[sec["s"] <= tr["crown_base_height"]].iterrows():
+            true = ts.loc[round(row["s"], 3)]
+            assert np.hypot(row["x"] - true["x"], row["y"] - true["y"]) < 0.02
+            assert row["girth_diameter"] == pytest.approx(true["girth_diameter"], abs=0.012)
+        dbh = sec[sec.is_dbh]
+        assert len(dbh) == 1 and dbh["s"].iloc[0] == pytest.approx(1.3)
+
+
+def test_labels_cover_the_input(scan, result):
+    n = len(scan.points)
+    lab = result.labels
+    assert all(len(v) == n for v in lab.values())
+    tid = lab["tree_id"]
+    true_tree = scan.points["tree_id"]
+    stem_pts = scan.points["classification"] == 64
+    # the stems' points are given to trees, and (mostly) to one tree per true stem
+    assert (tid[stem_pts] > 0).mean() > 0.99
+    for t in np.unique(true_tree[stem_pts]):
+        got = tid[stem_pts & (true_tree == t)]
+        assert np.bincount(got).max() / len(got) > 0.99
+    assert (lab["wood_leaf"][tid == 0] == pipeline.WOOD_LEAF_CODES["not_tree"]).all()
+    # every measured section's points are labelled with its id
+    ids, counts = np.unique(lab["slice_id"][lab["slice_id"] > 0], return_counts=True)
+    sec = result.sections.set_index("section_id")
+    assert set(ids) <= set(sec.index)
+    assert (counts <= sec.loc[ids, "n_points"].to_numpy()).all()
+
+
+def test_write_outputs_whole(scan, result, tmp_path):
+    paths = result.write(tmp_path)
+    trees = pd.read_csv(paths["trees"])
+    assert len(trees) == 4 and {"tree_id", "x", "y", "dbh", "dbh_circle", "height", "status"} <= set(trees.columns)
+    sections = pd.read_csv(paths["sections"])
+    assert len(sections) == len(result.sections)
+    run = json.loads(paths["run"].read_text())
+    assert run["counts"]["trees"] == 4 and "vdt" in run["versions"] and run["timings"]["total"] > 0
+    las = laspy.read(paths["points"])
+    assert len(las.points) == len(scan.points)
+    # the simulator's own tree_id is kept; ours is added beside it
+    assert np.array_equal(np.asarray(las["vdt_tree_id"]), result.labels["tree_id"])
+    assert np.array_equal(np.asarray(las["wood_leaf"]), result.labels["wood_leaf"])
+    assert not list(tmp_path.glob(".*"))  # no temporary files left
+
+
+def test_cli_measure_on_a_laz_copies_records_and_adds_labels(scan, tmp_path, capsys):
+    src = tmp_path / "plot.laz"
+    scan.points.subset(np.arange(len(scan.points)) % 2 == 0).write(src)
+    out = tmp_path / "out"
+    assert main(["measure", str(src), "-o", str(out), "-q", "--method", "limit"]) == 0
+    text = capsys.readouterr().out
+    assert "4 trees detected" in text
+    las = laspy.read(out / "points.laz")
+    orig = laspy.read(src)
+    assert len(las.points) == len(orig.points)
+    assert np.array_equal(las.x, orig.x) and np.array_equal(las.classification, orig.classification)
+    ours, true = np.asarray(las["vdt_tree_id"]) > 0, np.asarray(orig["tree_id"]) >= 0
+    assert (ours & true).sum() > 0.95 * true.sum() and (ours & ~true).sum() < 0.01 * true.sum()
+    assert (out / "trees.csv").exists() and (out / "run.json").exists()
+
+
+def test_a_failing_tree_is_recorded_and_the_run_goes_on(scan, monkeypatch):
+    real = pipeline.slicing.stem_axis
+    calls = {"n": 0}
+
+    def flaky(*a, **k):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise RuntimeError("simulated failure")
+        return real(*a, **k)
+
+    monkeypatch.setattr(pipeline.slicing, "stem_axis", flaky)
+    res = vdt.measure_plot(scan, progress=False, method="limit", noise="denoise")
+    status = res.trees["status"].tolist()
+    assert status.count("failed") == 1 and status.count("ok") == 3
+    bad = res.trees[res.trees.status == "failed"].iloc[0]
+    assert "simulated failure" in bad["reason"]
+    assert not (res.sections.tree_id == bad["tree_id"]).any()
+
+
+def test_same_seed_same_result_whatever_the_threads(scan):
+    a = vdt.measure_plot(scan, progress=False, jobs=1, method="limit", noise="denoise")
+    b = vdt.measure_plot(scan, progress=False, jobs=2, method="limit", noise="denoise")
+    pd.testing.assert_frame_equal(a.trees, b.trees)
+    pd.testing.assert_frame_equal(a.sections, b.sections)
+
+
+def test_bad_inputs_named(tmp_path):
+    with pytest.raises(ValueError, match="empty"):
+        vdt.measure_plot(vdt.PointCloud(np.zeros((0, 3))))
+    with pytest.raises(ValueError, match="NaN"):
+        vdt.measure_plot(vdt.PointCloud(np.array([[0.0, 0.0, np.nan]] * 20)))
+    rng = np.random.default_rng(0)
+    mm = rng.uniform(0, 20000, (1000, 3))  # a 20 m plot in millimetres
+    with pytest.raises(ValueError, match="metres"):
+        vdt.measure_plot(vdt.PointCloud(mm))
+    with pytest.raises(TypeError, match="source"):
+        vdt.measure_plot(42)
+    with pytest.raises(ValueError, match="step"):
+        vdt.measure_plot(vdt.PointCloud(mm), step=0)
+    missing = tmp_path / "nope.laz"
+    with pytest.raises((ValueError, FileNotFoundError), match="nope.laz"):
+        vdt.measure_plot(missing)
+    assert main(["measure", str(missing), "-o", str(tmp_path / "o")]) == 2
+
+
+def test_a_plot_without_trees_gives_empty_tables():
+    rng = np.random.default_rng(1)
+    xy = rng.uniform(0, 10, (20000, 2))
+    ground = np.c_[xy, 0.02 * xy[:, 0] + rng.normal(0, 0.01, len(xy))]
+    res = vdt.measure_plot(vdt.PointCloud(ground), progress=False)
+    assert len(res.trees) == 0 and len(res.sections) == 0
+    assert (res.labels["tree_id"] == 0).all()

@@ -1,0 +1,106 @@
+"""Tree detection and single-tree segmentation on shapes with known answers."""
+
+import numpy as np
+import pytest
+
+from vdt.segmentation import UNASSIGNED, detect_stems, segment_trees
+
+
+def cylinder(x, y, r, z0, z1, n, rng, lean=(0.0, 0.0), noise=0.002):
+    t = rng.uniform(0, 2 * np.pi, n)
+    z = rng.uniform(z0, z1, n)
+    rr = r + rng.normal(0, noise, n)
+    return np.c_[x + lean[0] * z + rr * np.cos(t), y + lean[1] * z + rr * np.sin(t), z]
+
+
+def blob(c, sd, n, rng):
+    return np.asarray(c) + rng.normal(0, sd, (n, 3))
+
+
+def test_stems_found_with_centre_diameter_and_lean():
+    rng = np.random.default_rng(1)
+    pts = np.vstack([
+        cylinder(0.0, 0.0, 0.10, 0.0, 3.0, 20000, rng),
+        cylinder(3.0, 1.0, 0.20, 0.0, 3.0, 30000, rng, lean=(0.25, 0.0)),  # 14 degrees
+        cylinder(-2.0, 4.0, 0.05, 0.0, 3.0, 8000, rng),
+    ])
+    found = detect_stems(pts, pts[:, 2])
+    assert len(found.stems) == 3 and not found.rejected
+    by_x = sorted(found.stems, key=lambda s: s.x)
+    # centres at the band's middle (1.3 m): the leaning one has moved 0.325 m east
+    for s, (x, y, d) in zip(by_x, [(-2.0, 4.0, 0.10), (0.0, 0.0, 0.20), (3.0 + 0.25 * 1.3, 1.0, 0.40)]):
+        assert s.x == pytest.approx(x, abs=0.005) and s.y == pytest.approx(y, abs=0.005)
+        assert s.diameter == pytest.approx(d, abs=0.005)
+        assert s.inlier_fraction > 0.9
+    assert by_x[2].lean[0] == pytest.approx(0.25, abs=0.03)
+    assert [s.tree_id for s in found.stems] == [1, 2, 3]
+
+
+def test_shrub_and_thin_rod_rejected_with_reasons():
+    rng = np.random.default_rng(2)
+    shrub = blob([5.0, 5.0, 1.3], 0.3, 20000, rng)
+    rod = cylinder(-3.0, -3.0, 0.005, 0.0, 3.0, 3000, rng, noise=0.0005)
+    floating = blob([0.0, 5.0, 1.05], 0.01, 500, rng)  # a dense clump low in the band only
+    stem = cylinder(0.0, 0.0, 0.12, 0.0, 3.0, 20000, rng)
+    pts = np.vstack([shrub, rod, floating, stem])
+    found = detect_stems(pts, pts[:, 2])
+    assert len(found.stems) == 1 and found.stems[0].x == pytest.approx(0.0, abs=0.01)
+    reasons = {(round(r["x"]), round(r["y"])): r["reason"] for r in found.rejected}
+    assert "stem surface" in reasons[(5, 5)]
+    assert "too thin" in reasons[(-3, -3)]
+    assert "not vertical" in reasons[(0, 5)]
+
+
+def test_segmentation_follows_connectivity_and_reports_stemless_clusters():
+    rng = np.random.default_rng(3)
+    # two trees 3 m apart whose crowns (spheres of points) touch; tree A's
+    # crown leans over towards B, so "nearest stem" would give it to B
+    a_stem = cylinder(0.0, 0.0, 0.1, 0.0, 4.0, 20000, rng)
+    b_stem = cylinder(3.0, 0.0, 0.1, 0.0, 4.0, 20000, rng)
+    a_crown = np.vstack([blob([0.0, 0.0, 4.5], 0.3, 20000, rng),
+                         np.c_[np.linspace(0, 1.7, 400), np.zeros(400), np.linspace(4.5, 5.6, 400)],
+                         blob([1.7, 0.0, 5.6], 0.1, 8000, rng)])
+    b_crown = blob([3.0, 0.0, 4.5], 0.3, 20000, rng)
+    loner = cylinder(10.0, 10.0, 0.5, 2.5, 6.0, 20000, rng)  # tall, but nothing at breast height
+    pts = np.vstack([a_stem, b_stem, a_crown, b_crown, loner])
+    truth = np.r_[np.full(len(a_stem), 1), np.full(len(b_stem), 2), np.full(len(a_crown), 1),
+                  np.full(len(b_crown), 2), np.zeros(len(loner), int)]
+    found = detect_stems(pts, pts[:, 2])
+    assert len(found.stems) == 2
+    seg = segment_trees(pts, pts[:, 2], found, voxel=0.08)
+    assigned = seg.tree_id != UNASSIGNED
+    assert (seg.tree_id[truth == 0] == UNASSIGNED).all()
+    agree = (seg.tree_id == truth)[truth > 0].mean()
+    assert agree > 0.97
+    # the part of A's crown over B's side went to A: it hangs on A's branch
+    far = (truth == 1) & (pts[:, 0] > 1.55) & (pts[:, 2] > 5.4)
+    assert (seg.tree_id[far] == 1).mean() > 0.95
+    assert np.isfinite(seg.path_length[assigned]).all() and np.isinf(seg.path_length[~assigned]).all()
+    assert len(seg.unassigned) == 1 and seg.unassigned[0]["x"] == pytest.approx(10.0, abs=0.2)
+    assert "no detected stem" in seg.unassigned[0]["reason"]
+
+
+def test_cut_off_crown_bridged_across_a_small_gap():
+    rng = np.random.default_rng(4)
+    stem = cylinder(0.0, 0.0, 0.1, 0.0, 3.0, 15000, rng)
+    crown = blob([0.0, 0.0, 3.8], 0.15, 5000, rng)  # 0.3 m or so above the stem top: occluded
+    pts = np.vstack([stem, crown])
+    seg = segment_trees(pts, pts[:, 2], detect_stems(pts, pts[:, 2]), max_gap=0.5)
+    assert (seg.tree_id == 1).mean() > 0.995 and seg.params["n_bridged"] > 0
+    seg = segment_trees(pts, pts[:, 2], detect_stems(pts, pts[:, 2]), max_gap=0.05)
+    assert (seg.tree_id[len(stem):] == UNASSIGNED).mean() > 0.9
+
+
+@pytest.mark.parametrize("bad, match", [
+    (dict(xyz=np.full((10, 3), np.nan)), "finite"),
+    (dict(xyz=np.zeros((10, 2))), "shape"),
+    (dict(band=(2.0, 1.0)), "band"),
+    (dict(cell=0.0), "cell"),
+])
+def test_bad_input_named(bad, match):
+    pts = np.random.default_rng(0).uniform(0, 2, (10, 3))
+    kw = {"xyz": pts, "height": pts[:, 2] if bad.get("xyz") is None or bad["xyz"].ndim == 1 else None}
+    xyz = bad.pop("xyz", pts)
+    height = np.zeros(len(xyz))
+    with pytest.raises(ValueError, match=match):
+        detect_stems(xyz, height, **bad)
