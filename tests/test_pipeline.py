@@ -171,3 +171,23 @@ def test_a_plot_without_trees_gives_empty_tables():
     res = vdt.measure_plot(vdt.PointCloud(ground), progress=False)
     assert len(res.trees) == 0 and len(res.sections) == 0
     assert (res.labels["tree_id"] == 0).all()
+
+
+def test_short_stems_are_rejected_not_trees():
+    rng = np.random.default_rng(2)
+    xy = rng.uniform(-3, 3, (40000, 2))
+    ground = np.c_[xy, rng.normal(0, 0.005, len(xy))]
+
+    def cyl(x, y, r, z1, n):
+        t, z = rng.uniform(0, 2 * np.pi, n), rng.uniform(0.02, z1, n)
+        return np.c_[x + r * np.cos(t), y + r * np.sin(t), z]
+
+    tree = cyl(-1.0, 0.0, 0.12, 6.0, 60000)
+    stump = cyl(1.5, 1.0, 0.15, 1.8, 20000)  # reaches into the detection band, no higher
+    res = vdt.measure_plot(vdt.PointCloud(np.vstack([ground, tree, stump])), progress=False, method="limit")
+    assert len(res.trees) == 1 and res.trees.tree_id.tolist() == [1]
+    assert res.trees.dbh.iloc[0] == pytest.approx(0.24, abs=0.005)
+    short = res.rejected[res.rejected.kind == "short"]
+    assert len(short) == 1 and short.x.iloc[0] == pytest.approx(1.5, abs=0.02)
+    assert "min_tree_height" in short.reason.iloc[0]
+    assert (res.labels["tree_id"][-len(stump):] == 0).all()

@@ -249,6 +249,7 @@ def measure_plot(
     noise: Literal["compensate", "denoise", "off"] = "compensate",
     fill_gaps: bool | str = True,
     wood_radius: float = 0.1,
+    min_tree_height: float = 2.0,
     jobs: int | None = None,
     seed: int = 0,
     progress: bool | None = None,
@@ -275,6 +276,9 @@ def measure_plot(
         use_existing_ground: Use the file's ground class (see :func:`vdt.ground.ground_stage`).
         method, noise, fill_gaps: The tape's (:func:`vdt.measure_slices`).
         wood_radius: Neighbourhood (m) of the wood/leaf features.
+        min_tree_height: A detected stem whose tree does not reach this
+            height (m) is a stump, post or shrub: it goes to ``rejected``
+            (kind ``"short"``) and its points to no tree.
         jobs: Threads for the tape (default all cores); results do not depend on it.
         seed: Seed of the stem fits and the tape.
         progress: Progress bars on stderr (default: when it is a terminal).
@@ -298,6 +302,7 @@ def measure_plot(
         raise ValueError(f"jobs must be a positive number of threads, got {jobs!r}")
     show = sys.stderr.isatty() if progress is None else bool(progress)
     params: dict[str, Any] = dict(step=step, thickness=thickness, dbh_height=dbh_height, band=tuple(band),
+                                  min_tree_height=min_tree_height,
                                   voxel=voxel, use_existing_ground=use_existing_ground, method=method,
                                   noise=noise, fill_gaps=fill_gaps, wood_radius=wood_radius, jobs=jobs, seed=seed)
     timings: dict[str, float] = {}
@@ -344,13 +349,14 @@ def measure_plot(
     det = detect_stems(xyz, height, band=band, seed=seed)
     seg = segment_trees(xyz, height, det, exclude=g.ground, voxel=voxel)
     params["detection"], params["segmentation"] = det.params, seg.params
+    stems, tree_of, short = _drop_short(det.stems, seg.tree_id, height, min_tree_height)
     # the outlier filter is there for the ground's sake; sparse twig tips and
     # crown tops it dropped still belong to the tree they touch
-    dropped_tree = _reattach(dropped_xyz, xyz, seg.tree_id, g.dtm, reach=2.0 * voxel)
+    dropped_tree = _reattach(dropped_xyz, xyz, tree_of, g.dtm, reach=2.0 * voxel)
     params["segmentation"]["n_reattached"] = int((dropped_tree > 0).sum())
     t = stage("segmentation", t)
 
-    tree_pts = np.flatnonzero(seg.tree_id > 0)
+    tree_pts = np.flatnonzero(tree_of > 0)
     wood = np.zeros(len(xyz), bool)
     if len(tree_pts):
         wl = separate_wood(xyz[tree_pts], radius=wood_radius)
@@ -360,13 +366,13 @@ def measure_plot(
 
     # --- per tree: axis, slices, components -----------------------------
     band_mid = 0.5 * (band[0] + band[1])
-    order = np.argsort(seg.tree_id, kind="stable")
-    bounds = np.searchsorted(seg.tree_id[order], np.arange(len(det.stems) + 2))
+    order = np.argsort(tree_of, kind="stable")
+    bounds = np.searchsorted(tree_of[order], np.arange(len(stems) + 2))
     tree_rows: list[dict[str, Any]] = []
     jobs_xy: list[FloatArray] = []
     jobs_meta: list[dict[str, Any]] = []
     slice_members: list[npt.NDArray[np.intp]] = []
-    for stem in tqdm(det.stems, desc="trees", unit="tree", disable=not show, leave=False):
+    for stem in tqdm(stems, desc="trees", unit="tree", disable=not show, leave=False):
         idx = order[bounds[stem.tree_id]:bounds[stem.tree_id + 1]]
         row = _tree_row(stem, idx, xyz, height, wood, offset)
         try:
@@ -390,10 +396,10 @@ def measure_plot(
 
     # --- per-point labels over the input --------------------------------
     tree_id = np.zeros(n_input, np.int32)
-    tree_id[kept_idx] = seg.tree_id
+    tree_id[kept_idx] = tree_of
     tree_id[dropped_idx] = dropped_tree
     wood_leaf = np.zeros(n_input, np.uint8)
-    code = np.where(seg.tree_id > 0, np.where(wood, WOOD_LEAF_CODES["wood"], WOOD_LEAF_CODES["leaf"]),
+    code = np.where(tree_of > 0, np.where(wood, WOOD_LEAF_CODES["wood"], WOOD_LEAF_CODES["leaf"]),
                     WOOD_LEAF_CODES["not_tree"])
     wood_leaf[kept_idx] = code
     wood_leaf[dropped_idx[dropped_tree > 0]] = WOOD_LEAF_CODES["leaf"]
@@ -402,7 +408,8 @@ def measure_plot(
         slice_id[kept_idx[members]] = sid
 
     rejected = pd.DataFrame(
-        [{"kind": "stem_candidate", **r} for r in det.rejected] + [{"kind": "unassigned", **r} for r in seg.unassigned],
+        [{"kind": "stem_candidate", **r} for r in det.rejected] + [{"kind": "short", **r} for r in short]
+        + [{"kind": "unassigned", **r} for r in seg.unassigned],
         columns=["kind", "x", "y", "n_points", "reason"] + (["z_min", "z_max"] if seg.unassigned else []),
     )
     if len(rejected):
@@ -414,7 +421,7 @@ def measure_plot(
     if (dropped_tree > 0).any():
         on = dropped_tree > 0
         dh = dropped_xyz[on, 2] - g.dtm.height(dropped_xyz[on, 0], dropped_xyz[on, 1])
-        top = np.full(len(det.stems) + 1, -np.inf)
+        top = np.full(len(stems) + 1, -np.inf)
         np.maximum.at(top, dropped_tree[on], dh)
         for row in tree_rows:
             row["height"] = float(max(row["height"], top[row["tree_id"]]))
@@ -428,6 +435,27 @@ def measure_plot(
 _TREE_COLUMNS = ["tree_id", "x", "y", "z", "x_dbh", "y_dbh", "dbh", "dbh_area", "dbh_circle", "dbh_completeness",
                  "dbh_gap_filled", "height", "crown_base", "stem_top", "n_points", "n_wood", "n_sections",
                  "status", "reason"]
+
+
+def _drop_short(stems: list[Stem], tree_id: npt.NDArray[np.int32], height: FloatArray,
+                min_height: float) -> tuple[list[Stem], npt.NDArray[np.int32], list[dict[str, Any]]]:
+    """Leaves out trees lower than ``min_height`` and numbers the rest 1, 2, ...
+    Returns the stems kept, the renumbered per-point tree ids and the rejects."""
+    from dataclasses import replace
+
+    top = np.full(len(stems) + 1, -np.inf)
+    np.maximum.at(top, tree_id, height)
+    new_id = np.zeros(len(stems) + 1, np.int32)
+    kept, short = [], []
+    for s in stems:
+        if top[s.tree_id] < min_height:
+            short.append({"x": s.x, "y": s.y, "n_points": int((tree_id == s.tree_id).sum()),
+                          "reason": f"its points reach {top[s.tree_id]:.2f} m, under min_tree_height="
+                                    f"{min_height} m: a stump, post or shrub?"})
+            continue
+        new_id[s.tree_id] = len(kept) + 1
+        kept.append(replace(s, tree_id=len(kept) + 1))
+    return kept, new_id[tree_id], short
 
 
 def _reattach(points: FloatArray, xyz: FloatArray, tree_id: npt.NDArray[np.int32], dtm: Any, *,
