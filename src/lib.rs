@@ -1,5 +1,6 @@
 //! `vdt._core`: the Python face of the `vdt` crate. Each file here mirrors a
-//! module of the core (`tape`, `measurement`, `noise`, `geometry`, `scanning`, `errors`) and only converts.
+//! module of the core (`tape`, `measurement`, `noise`, `geometry`, `scanning`, `woodleaf`, `errors`) and
+//! only converts.
 
 mod errors;
 mod geometry;
@@ -7,6 +8,7 @@ mod measurement;
 mod noise;
 mod scanning;
 mod tape;
+mod woodleaf;
 
 use pyo3::prelude::*;
 
@@ -23,6 +25,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(geometry::convex_hull, m)?)?;
     m.add_function(wrap_pyfunction!(noise::fit_surfaces, m)?)?;
     m.add_function(wrap_pyfunction!(scanning::scan, m)?)?;
+    m.add_function(wrap_pyfunction!(woodleaf::eigen_features, m)?)?;
+    m.add_function(wrap_pyfunction!(woodleaf::majority_vote, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("MAX_EXTENT_M", vdt::slice::MAX_EXTENT_M)?;
     Ok(())

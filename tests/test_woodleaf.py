@@ -11,10 +11,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vdt import PointCloud
+from vdt import PointCloud, _core
 from vdt.synthetic import plot
 from vdt.synthetic.trees import MeshResolution
-from vdt.woodleaf import FEATURES, WoodLeaf, separate_wood
+from vdt.woodleaf import _K_CAP, FEATURES, WoodLeaf, _eigen_features, _majority, separate_wood
 
 LEAF, STEM, BRANCH = 5, 64, 65
 COARSE = MeshResolution(stem_around=48, stem_step=0.1, stem_around_upper=24)
@@ -115,3 +115,89 @@ def test_bad_inputs_raise_clear_errors() -> None:
         separate_wood(good, intensity=np.ones(5))
     with pytest.raises(ValueError, match="names no attribute"):
         separate_wood(PointCloud(good), intensity="intensity")
+
+
+def _small_scene() -> np.ndarray:
+    """A vertical cylinder (r = 0.1 m), a horizontal plane, a Gaussian blob
+    and two lone points, a few hundred points in all."""
+    rng = np.random.default_rng(7)
+    th, z = rng.uniform(0, 2 * np.pi, 300), rng.uniform(0, 1, 300)
+    cylinder = np.c_[0.1 * np.cos(th), 0.1 * np.sin(th), z]
+    plane = np.c_[rng.uniform(1, 2, (300, 2)), np.full(300, 2.0)]
+    blob = rng.normal([3, 3, 3], 0.05, (200, 3))
+    lone = np.array([[10.0, 0, 0], [0, 10.0, 0]])
+    return np.vstack([cylinder, plane, blob, lone])
+
+
+def _reference_features(xyz: np.ndarray, radius: float, k: int) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """The feature definitions, point by point, with brute-force neighbours:
+    the k nearest nearer than radius, the point itself included."""
+    d = np.linalg.norm(xyz[:, None, :] - xyz[None, :, :], axis=2)
+    out = {name: np.empty(len(xyz)) for name in ("linearity", "planarity", "scattering", "verticality")}
+    gap = np.zeros(len(xyz))
+    for i in range(len(xyz)):
+        nb = np.argsort(d[i], kind="stable")[:k]
+        nb = nb[d[i, nb] < radius]
+        if len(nb) < 3:
+            values = (0.0, 0.0, 1.0, 0.0)
+        else:
+            w, v = np.linalg.eigh(np.cov(xyz[nb].T, bias=True))
+            l3, l2, l1 = max(w[0], 0.0), w[1], w[2]
+            main = v[:, 2]  # eigenvector of the largest eigenvalue
+            values = (0.0, 0.0, 1.0, 0.0) if l1 <= 0 else ((l1 - l2) / l1, (l2 - l3) / l1, l3 / l1, abs(main[2]))
+            gap[i] = (l1 - l2) / l1 if l1 > 0 else 0.0
+        for name, value in zip(out, values):
+            out[name][i] = value
+    return out, gap
+
+
+@pytest.mark.parametrize("radius, k", [(0.15, _K_CAP), (np.inf, 8), (0.3, 20)])
+def test_core_features_match_a_brute_force_reference(radius, k) -> None:
+    xyz = _small_scene()
+    got = _eigen_features(xyz, radius, k)
+    ref, gap = _reference_features(xyz, radius, k)
+    for name in ("linearity", "planarity", "scattering"):
+        np.testing.assert_allclose(got[name], ref[name], atol=1e-9, err_msg=name)
+    # the main direction is only defined where l1 stands clear of l2
+    clear = gap > 1e-3
+    assert clear.mean() > 0.9
+    np.testing.assert_allclose(got["verticality"][clear], ref["verticality"][clear], atol=1e-9)
+    # known answers: the horizontal plane is flat and lies down
+    plane = slice(300, 600)
+    assert (got["scattering"][plane] < 1e-12).all() and (got["verticality"][plane] < 1e-9).all()
+    if np.isfinite(radius):
+        # the lone points have no shape: linearity 0, planarity 0, scattering 1, verticality 0
+        for name, value in zip(("linearity", "planarity", "scattering", "verticality"), (0, 0, 1, 0)):
+            assert (got[name][-2:] == value).all(), name
+
+
+def test_core_majority_vote_matches_a_brute_force_vote() -> None:
+    xyz = _small_scene()
+    rng = np.random.default_rng(3)
+    labels = rng.uniform(size=len(xyz)) < 0.5
+    d = np.linalg.norm(xyz[:, None, :] - xyz[None, :, :], axis=2)
+    nbs = [nb[d[i, nb] < 0.15] for i, nb in enumerate(np.argsort(d, axis=1, kind="stable")[:, :_K_CAP])]
+    want = labels.copy()
+    for _ in range(2):
+        votes = np.array([want[nb].sum() * 2 - len(nb) for nb in nbs])  # > 0: majority true
+        want = np.where(votes > 0, True, np.where(votes < 0, False, want))
+    assert np.array_equal(_majority(labels, xyz, 0.15, 2), want)
+    assert np.array_equal(_majority(labels, xyz, 0.15, 0), labels)
+
+
+def test_core_rejects_bad_arrays() -> None:
+    good = np.random.default_rng(1).uniform(0, 1, (20, 3))
+    with pytest.raises(TypeError, match="shape"):
+        _core.eigen_features(good[:, :2].copy(), radius=0.1, k=8)
+    with pytest.raises(TypeError, match="C-contiguous"):
+        _core.eigen_features(np.asfortranarray(good), radius=0.1, k=8)
+    with pytest.raises(ValueError, match="radius"):
+        _core.eigen_features(good, radius=0.0, k=8)
+    with pytest.raises(ValueError, match="k must"):
+        _core.eigen_features(good, radius=0.1, k=0)
+    bad = good.copy()
+    bad[4, 2] = np.inf
+    with pytest.raises(ValueError, match="point 4"):
+        _core.eigen_features(bad, radius=0.1, k=8)
+    with pytest.raises(ValueError, match="labels"):
+        _core.majority_vote(good, np.ones(5, bool), radius=0.1, k=8, rounds=1)

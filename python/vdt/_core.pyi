@@ -62,6 +62,32 @@ def scan(
 ) -> list[dict[str, Any]]:
     """Ray-cast the mesh from each origin (metres, radians); one dict of arrays per scan."""
 
+def eigen_features(
+    points: npt.NDArray[np.float64],
+    *,
+    radius: float,
+    k: int,
+    threads: int = 0,
+) -> dict[str, npt.NDArray[np.float64]]:
+    """Covariance eigen-features of every point's ``k`` nearest neighbours nearer than ``radius`` (m; ``inf`` for plain kNN).
+
+    ``points`` must be C-contiguous float64 of shape (n, 3), else ``TypeError``;
+    NaN or inf coordinates, ``radius <= 0`` or ``k < 1`` raise ``ValueError``.
+    Returns float64 (n,) arrays ``linearity``, ``planarity``, ``scattering``,
+    ``verticality`` (|z| of the main direction).
+    """
+
+def majority_vote(
+    points: npt.NDArray[np.float64],
+    labels: npt.NDArray[np.bool_],
+    *,
+    radius: float,
+    k: int,
+    rounds: int,
+    threads: int = 0,
+) -> npt.NDArray[np.bool_]:
+    """Each label replaced ``rounds`` times by the majority of its point's ``k`` nearest neighbours within ``radius`` (ties keep it)."""
+
 def default_params(
     points: npt.NDArray[np.float64],
     *,

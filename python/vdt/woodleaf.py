@@ -35,7 +35,9 @@ Method, in three steps:
    flips isolated mislabels: a lone "leaf" voxel on a stem, a lone "wood"
    voxel in the crown.
 
-All lengths are metres.
+The neighbour searches, the eigen decompositions and the vote run in the
+Rust core (``vdt._core``, on all cores); results do not depend on the
+number of cores. All lengths are metres.
 """
 
 from __future__ import annotations
@@ -46,8 +48,8 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from scipy.spatial import cKDTree
 
+from . import _core
 from .pointcloud import PointCloud
 
 __all__ = ["WoodLeaf", "separate_wood", "geometric_features", "WEIGHTS", "FEATURES"]
@@ -79,8 +81,6 @@ INTENSITY_WEIGHT = 0.0
 #: ``radius`` on a surface holds about 50 support points at ``radius / 4``
 #: spacing, so the cap only bites in dense clutter.
 _K_CAP = 96
-#: Query points per chunk: bounds memory to ~chunk * k * 3 * 8 bytes.
-_CHUNK = 50_000
 
 
 @dataclass(frozen=True)
@@ -131,57 +131,34 @@ def _voxelise(xyz: npt.NDArray[np.float64], size: float) -> tuple[npt.NDArray[np
     return centroid, inverse
 
 
-def _eigen_features(support: npt.NDArray[np.float64], tree: cKDTree, radius: float,
+def _eigen_features(support: npt.NDArray[np.float64], radius: float,
                     k: int = _K_CAP) -> dict[str, npt.NDArray[np.float64]]:
     """Covariance eigen-features of every support point's ``k`` nearest
-    support neighbours within ``radius`` (``inf`` for plain kNN)."""
-    n = len(support)
-    out = {name: np.empty(n) for name in ("linearity", "planarity", "scattering", "verticality")}
-    # a padding row: missing neighbours (index n) point at NaN and drop out of the sums
-    padded = np.vstack([support, np.full((1, 3), np.nan)])
-    k = min(k, n)
-    for a in range(0, n, _CHUNK):
-        b = min(a + _CHUNK, n)
-        _, idx = tree.query(support[a:b], k=k, distance_upper_bound=radius)
-        idx = np.atleast_2d(idx.reshape(b - a, -1))
-        p = padded[idx]                                     # (m, k, 3)
-        valid = ~np.isnan(p[..., 0])
-        cnt = valid.sum(axis=1)
-        p = np.where(valid[..., None], p, 0.0)
-        mean = p.sum(axis=1) / cnt[:, None]
-        d = np.where(valid[..., None], p - mean[:, None, :], 0.0)
-        cov = np.einsum("mki,mkj->mij", d, d) / cnt[:, None, None]
-        w, v = np.linalg.eigh(cov)                          # ascending
-        l1, l2, l3 = w[:, 2], w[:, 1], np.clip(w[:, 0], 0.0, None)
-        # a neighbourhood of fewer than 3 points has no shape: call it scattered
-        ok = (cnt >= 3) & (l1 > 0)
-        safe = np.where(ok, l1, 1.0)
-        out["linearity"][a:b] = np.where(ok, (l1 - l2) / safe, 0.0)
-        out["planarity"][a:b] = np.where(ok, (l2 - l3) / safe, 0.0)
-        out["scattering"][a:b] = np.where(ok, l3 / safe, 1.0)
-        out["verticality"][a:b] = np.where(ok, np.abs(v[:, 2, 2]), 0.0)
-    return out
+    support neighbours within ``radius`` (``inf`` for plain kNN), the point
+    itself included; a neighbourhood of fewer than 3 points (or of one
+    place) gets linearity 0, planarity 0, scattering 1, verticality 0."""
+    support = np.ascontiguousarray(support, dtype=np.float64)
+    return dict(_core.eigen_features(support, radius=float(radius), k=int(k)))
 
 
 def geometric_features(
     cloud_or_xyz: PointCloud | npt.ArrayLike, *, radius: float = 0.1
-) -> tuple[dict[str, npt.NDArray[np.float64]], npt.NDArray[np.int64], npt.NDArray[np.float64], cKDTree]:
+) -> tuple[dict[str, npt.NDArray[np.float64]], npt.NDArray[np.int64], npt.NDArray[np.float64]]:
     """Per-voxel features at ``radius`` and ``2 * radius`` (metres).
 
     Returns:
-        ``(features, inverse, support, tree)``: the features of each support
+        ``(features, inverse, support)``: the features of each support
         point (voxel centroid, voxel size ``radius / 4``), each input point's
-        support index, the support points and their KD-tree.
+        support index, and the support points.
     """
     if not (np.isfinite(radius) and radius > 0):
         raise ValueError(f"radius must be a positive length in metres, got {radius}")
     xyz = _as_xyz(cloud_or_xyz)
     support, inverse = _voxelise(xyz, radius / 4)
-    tree = cKDTree(support)
-    f = _eigen_features(support, tree, radius)
-    f2 = _eigen_features(support, tree, 2 * radius)
+    f = _eigen_features(support, radius)
+    f2 = _eigen_features(support, 2 * radius)
     f.update({f"{name}_2": v for name, v in f2.items()})
-    return f, inverse, support, tree
+    return f, inverse, support
 
 
 def _logistic(features: dict[str, npt.NDArray[np.float64]], extra: npt.NDArray[np.float64] | None) -> npt.NDArray[np.float64]:
@@ -210,25 +187,12 @@ def _intensity_term(intensity: Any, cloud_or_xyz: Any, n: int) -> npt.NDArray[np
     return INTENSITY_WEIGHT * (i - q50) / max(q75 - q25, 1e-12)
 
 
-def _majority(labels: npt.NDArray[np.bool_], support: npt.NDArray[np.float64], tree: cKDTree,
+def _majority(labels: npt.NDArray[np.bool_], support: npt.NDArray[np.float64],
               radius: float, iterations: int) -> npt.NDArray[np.bool_]:
-    """Majority vote of each support point's neighbours within ``radius``."""
-    n = len(support)
-    k = min(_K_CAP, n)
-    idx_all = []
-    for a in range(0, n, _CHUNK):
-        _, idx = tree.query(support[a:a + _CHUNK], k=k, distance_upper_bound=radius)
-        idx_all.append(np.atleast_2d(idx.reshape(len(support[a:a + _CHUNK]), -1)).astype(np.int32))
-    idx = np.concatenate(idx_all)
-    valid = idx < n
-    lab = labels.copy()
-    for _ in range(iterations):
-        padded = np.append(lab, False)
-        votes = padded[idx].sum(axis=1)
-        # ties keep the point's own label
-        frac = votes / valid.sum(axis=1)
-        lab = np.where(frac > 0.5, True, np.where(frac < 0.5, False, lab))
-    return lab
+    """Majority vote of each support point's (at most :data:`_K_CAP`)
+    neighbours within ``radius``, itself included; ties keep its label."""
+    return _core.majority_vote(support, np.ascontiguousarray(labels, dtype=bool), radius=float(radius),
+                               k=_K_CAP, rounds=int(iterations))
 
 
 def separate_wood(
@@ -280,14 +244,13 @@ def separate_wood(
         raise ValueError(f"radius must be a positive length in metres, got {radius}")
 
     support, inverse = _voxelise(xyz, radius / 4)
-    tree = cKDTree(support)
     t1 = time.perf_counter()
     if k is None:
-        fs = _eigen_features(support, tree, radius)
-        fs2 = _eigen_features(support, tree, 2 * radius)
+        fs = _eigen_features(support, radius)
+        fs2 = _eigen_features(support, 2 * radius)
     else:
-        fs = _eigen_features(support, tree, np.inf, int(k))
-        fs2 = _eigen_features(support, tree, np.inf, 2 * int(k))
+        fs = _eigen_features(support, np.inf, int(k))
+        fs2 = _eigen_features(support, np.inf, 2 * int(k))
     fs.update({f"{name}_2": v for name, v in fs2.items()})
     t2 = time.perf_counter()
 
@@ -298,7 +261,7 @@ def separate_wood(
     wood_frac = np.bincount(inverse, score >= threshold, len(support)) / np.bincount(inverse, minlength=len(support))
     lab = wood_frac >= 0.5
     if smoothing:
-        lab = _majority(lab, support, tree, radius, smoothing)
+        lab = _majority(lab, support, radius, smoothing)
     wood = lab[inverse]
     t3 = time.perf_counter()
     params = {

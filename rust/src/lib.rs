@@ -11,7 +11,9 @@
 //! The stages, one module each: [`slice`] (checked, centred input), [`tape`]
 //! (the physics and the footprint raster), [`measurement`] (regions, contours
 //! and diameters of the raw outcome), [`batch`] (thousands of slices in
-//! parallel). All lengths are metres.
+//! parallel). Beside them, [`noise`] (local surface fits of a slice) and
+//! [`woodleaf`] (neighbourhood shape features of a 3D cloud, to tell wood
+//! from leaves). All lengths are metres.
 //!
 //! ```
 //! use vdt::{measure_slice, TapeParams};
@@ -35,6 +37,7 @@ pub mod noise;
 pub mod scanning;
 pub mod slice;
 pub mod tape;
+pub mod woodleaf;
 
 pub use batch::{measure_slices, measure_slices_each};
 pub use error::{Result, VdtError};
