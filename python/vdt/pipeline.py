@@ -54,6 +54,10 @@ WOOD_LEAF_CODES = {"not_tree": 0, "leaf": 1, "wood": 2}
 #: Fewest points of a slice component worth measuring.
 MIN_COMPONENT_POINTS = 10
 
+#: A stem cut with fewer points than this is cut again twice as thick, up
+#: to ``max_thickness``.
+MIN_SLICE_POINTS = 40
+
 
 @dataclass
 class PlotResult:
@@ -241,6 +245,7 @@ def measure_plot(
     *,
     step: float = 0.5,
     thickness: float = 0.05,
+    max_thickness: float = 0.2,
     dbh_height: float = 1.3,
     band: tuple[float, float] = (1.0, 1.6),
     voxel: float = 0.08,
@@ -270,6 +275,9 @@ def measure_plot(
             (:meth:`vdt.synthetic.Scene.scan`). Metres.
         step: Spacing of the slices along the stem (m).
         thickness: Slice thickness along the axis (m).
+        max_thickness: A stem slice with under :data:`MIN_SLICE_POINTS`
+            points is cut again twice as thick, up to this (m); the
+            ``thickness`` column of the sections says what each got.
         dbh_height: Breast height along the stem (m).
         band: Heights (m) searched for stems (:func:`vdt.segmentation.detect_stems`).
         voxel: Graph cell (m) of the tree segmentation.
@@ -294,14 +302,14 @@ def measure_plot(
     """
     from tqdm.auto import tqdm
 
-    for name, v in (("step", step), ("thickness", thickness), ("dbh_height", dbh_height), ("voxel", voxel),
+    for name, v in (("step", step), ("thickness", thickness), ("max_thickness", max_thickness), ("dbh_height", dbh_height), ("voxel", voxel),
                     ("wood_radius", wood_radius)):
         if not (isinstance(v, (int, float, np.number)) and np.isfinite(v) and v > 0):
             raise ValueError(f"{name} must be a positive length in metres, got {v!r}")
     if jobs is not None and (int(jobs) != jobs or jobs < 1):
         raise ValueError(f"jobs must be a positive number of threads, got {jobs!r}")
     show = sys.stderr.isatty() if progress is None else bool(progress)
-    params: dict[str, Any] = dict(step=step, thickness=thickness, dbh_height=dbh_height, band=tuple(band),
+    params: dict[str, Any] = dict(step=step, thickness=thickness, max_thickness=max_thickness, dbh_height=dbh_height, band=tuple(band),
                                   min_tree_height=min_tree_height,
                                   voxel=voxel, use_existing_ground=use_existing_ground, method=method,
                                   noise=noise, fill_gaps=fill_gaps, wood_radius=wood_radius, jobs=jobs, seed=seed)
@@ -376,7 +384,7 @@ def measure_plot(
         idx = order[bounds[stem.tree_id]:bounds[stem.tree_id + 1]]
         row = _tree_row(stem, idx, xyz, height, wood, offset)
         try:
-            _slice_tree(stem, idx, xyz, height, wood, band_mid, step, thickness, dbh_height, row,
+            _slice_tree(stem, idx, xyz, height, wood, band_mid, step, thickness, max_thickness, dbh_height, row,
                         jobs_xy, jobs_meta, slice_members)
         except Exception as e:  # one bad tree must not cost the plot: record it, go on
             row["status"], row["reason"] = "failed", f"{type(e).__name__}: {e}"
@@ -488,8 +496,8 @@ def _tree_row(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: Fl
 
 
 def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: FloatArray,
-                wood: npt.NDArray[np.bool_], band_mid: float, step: float, thickness: float, dbh_height: float,
-                row: dict[str, Any], jobs_xy: list[FloatArray], jobs_meta: list[dict[str, Any]],
+                wood: npt.NDArray[np.bool_], band_mid: float, step: float, thickness: float, max_thickness: float,
+                dbh_height: float, row: dict[str, Any], jobs_xy: list[FloatArray], jobs_meta: list[dict[str, Any]],
                 members: list[npt.NDArray[np.intp]]) -> None:
     """Axis, slices and components of one tree; appends its slice components
     to the batch (all of a tree's or none, so a failure leaves no half tree).
@@ -523,7 +531,7 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
     new_members: list[npt.NDArray[np.intp]] = []
 
     def add(sl: slicing.Slice, point_index: npt.NDArray[np.intp], piece: npt.NDArray[np.intp] | None,
-            axis_height: float) -> None:
+            axis_height: float, th: float) -> None:
         in_piece = np.zeros(len(sl.xy), bool)
         pieces: list[tuple[bool, npt.NDArray[np.intp]]] = []
         if piece is not None:
@@ -534,7 +542,7 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
         comp = 1
         for is_stem, g in pieces:
             new_xy.append(np.ascontiguousarray(sl.xy[g]))
-            new_meta.append({"tree_id": stem.tree_id, "s": sl.s, "height": axis_height,
+            new_meta.append({"tree_id": stem.tree_id, "s": sl.s, "height": axis_height, "thickness": th,
                              "is_dbh": sl.is_dbh and is_stem, "kind": "stem" if is_stem else "branch",
                              "component": 0 if is_stem else comp, "centre": sl.centre, "u": sl.u, "v": sl.v})
             new_members.append(idx[point_index[sl.index[g]]])
@@ -544,23 +552,31 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
                                 dbh_height=dbh_height, max_radius=2.0 * radius + 0.3)
     last = None
     for sl in slices:
+        th = thickness
+        piece = slicing.stem_component(sl.xy, slicing.components(sl.xy), radius) if len(sl.xy) else None
+        # a sparse scan leaves a thin slab a few points: thicken it (the cut
+        # stays perpendicular to the axis, so a leaning stem stays round)
+        while (piece is None or len(piece) < MIN_SLICE_POINTS) and 2 * th <= max_thickness + 1e-9:
+            th *= 2
+            sl = slicing.cut_slices(p[near], h[near], axis, step=step, thickness=th, start=sl.s, stop=sl.s,
+                                    dbh_height=sl.s if sl.is_dbh else np.nan, max_radius=2.0 * radius + 0.3)[0]
+            piece = slicing.stem_component(sl.xy, slicing.components(sl.xy), radius) if len(sl.xy) else None
         if len(sl.xy) < MIN_COMPONENT_POINTS:
             continue
-        piece = slicing.stem_component(sl.xy, slicing.components(sl.xy), radius)
-        add(sl, near, piece, float(axis.height(sl.s)[0]))
+        add(sl, near, piece, float(axis.height(sl.s)[0]), th)
         if piece is not None and not sl.is_dbh:
             centre2, rad = slicing._centre_radius(sl.xy[piece])
             last = (sl, sl.centre + centre2[0] * sl.u + centre2[1] * sl.v, rad)
     if last is not None:
         sl, start, rad = last
         for tsl, piece in slicing.track(p[wi], start, sl.tangent, rad, step=step, thickness=thickness, s0=sl.s):
-            add(tsl, wi, piece, float(tsl.centre[2] - axis.base_z))
+            add(tsl, wi, piece, float(tsl.centre[2] - axis.base_z), thickness)
     jobs_xy.extend(new_xy)
     jobs_meta.extend(new_meta)
     members.extend(new_members)
 
 
-_SECTION_COLUMNS = ["section_id", "tree_id", "s", "height", "is_dbh", "kind", "component", "x", "y", "z", "area",
+_SECTION_COLUMNS = ["section_id", "tree_id", "s", "height", "thickness", "is_dbh", "kind", "component", "x", "y", "z", "area",
                     "perimeter", "girth_diameter", "area_diameter", "n_points", "n_synthetic", "gap_filled",
                     "completeness", "coverage", "detector_radius", "closed", "error"]
 
@@ -575,7 +591,8 @@ def _sections_table(meta: list[dict[str, Any]], xys: list[FloatArray], results: 
         gf = res.gap_fill
         comp = gf.completeness if gf is not None else None
         rows.append({
-            "section_id": sid, "tree_id": m["tree_id"], "s": m["s"], "height": m["height"], "is_dbh": m["is_dbh"],
+            "section_id": sid, "tree_id": m["tree_id"], "s": m["s"], "height": m["height"],
+            "thickness": m["thickness"], "is_dbh": m["is_dbh"],
             "kind": m["kind"], "component": m["component"], "x": centre[0], "y": centre[1], "z": centre[2],
             "area": res.area if closed else np.nan, "perimeter": res.perimeter if closed else np.nan,
             "girth_diameter": res.girth_diameter if closed else np.nan,
