@@ -25,3 +25,15 @@ def test_simulate_writes_a_laz_and_its_truth(tmp_path, capsys):
     assert len(pc) > 10_000
     assert set(pc["tree_id"]) == set(range(10)) | {-1}
     assert "10 trees" in capsys.readouterr().out
+
+
+def test_demo_measures_a_simulated_plot_and_compares_with_truth(tmp_path, capsys):
+    # a sparse scan (6 mrad) keeps the test quick; the default is 3 mrad
+    code = main(["demo", "-o", str(tmp_path), "--preset", "rubber-5y", "--resolution", "6", "-q", "--no-points"])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "10 of 10 trees found, 0 false" in out
+    trees = pd.read_csv(tmp_path / "trees.csv")
+    assert len(trees) == 10 and trees["dbh"].between(0.05, 0.3).all()
+    assert (tmp_path / "demo-plot.png").stat().st_size > 20_000
+    assert (tmp_path / "run.json").exists() and (tmp_path / "sections.csv").exists()

@@ -104,3 +104,15 @@ def test_bad_input_named(bad, match):
     height = np.zeros(len(xyz))
     with pytest.raises(ValueError, match=match):
         detect_stems(xyz, height, **bad)
+
+
+def test_a_stem_split_by_sparse_scanning_is_one_stem():
+    rng = np.random.default_rng(5)
+    # two arcs of one stem with a 6 cm gap between them at both ends: two clusters, one circle
+    t = np.r_[rng.uniform(0.3, 2.8, 3000), rng.uniform(3.45, 5.95, 3000)]
+    z = rng.uniform(0.9, 1.7, len(t))
+    pts = np.c_[0.2 * np.cos(t), 0.2 * np.sin(t), z]
+    found = detect_stems(pts, z)
+    assert len(found.stems) == 1
+    s = found.stems[0]
+    assert s.diameter == pytest.approx(0.4, abs=0.01) and s.n_points == ((z >= 1.0) & (z <= 1.6)).sum()

@@ -167,6 +167,23 @@ def _stem_test(xy: FloatArray, hz: FloatArray, band: tuple[float, float], *, min
             "lean": (float(slope[0]), float(slope[1]))}, ""
 
 
+def _merge_overlapping(found: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One stem per circle: on a sparse scan a stem's band can fall apart into
+    clusters that each pass the test; those whose circles' centres lie within
+    the larger radius of each other are one stem, kept with the best-supported
+    fit and all their seeds."""
+    out: list[dict[str, Any]] = []
+    for r in sorted(found, key=lambda r: -r["n_points"]):
+        for o in out:
+            if np.hypot(r["x"] - o["x"], r["y"] - o["y"]) < 0.5 * max(r["diameter"], o["diameter"]):
+                o["index"] = np.union1d(o["index"], r["index"])
+                o["n_points"] += r["n_points"]
+                break
+        else:
+            out.append(dict(r))
+    return out
+
+
 def detect_stems(
     xyz: npt.ArrayLike,
     height: npt.ArrayLike,
@@ -256,6 +273,7 @@ def detect_stems(
         res["index"] = in_band[idx[res.pop("near")]]
         res["n_points"] = int(len(idx))
         found.append(res)
+    found = _merge_overlapping(found)
     found.sort(key=lambda r: (round(r["x"], 1), r["y"]))
     stems = [Stem(k + 1, r["x"], r["y"], r["diameter"], r["n_points"], r["frac"], r["lean"], r["index"])
              for k, r in enumerate(found)]
