@@ -287,7 +287,8 @@ def measure_plot(
         min_tree_height: A detected stem whose tree does not reach this
             height (m) is a stump, post or shrub: it goes to ``rejected``
             (kind ``"short"``) and its points to no tree.
-        jobs: Threads for the tape (default all cores); results do not depend on it.
+        jobs: Threads for the wood/leaf features and the tape (default all
+            cores); results do not depend on it.
         seed: Seed of the stem fits and the tape.
         progress: Progress bars on stderr (default: when it is a terminal).
 
@@ -367,7 +368,7 @@ def measure_plot(
     tree_pts = np.flatnonzero(tree_of > 0)
     wood = np.zeros(len(xyz), bool)
     if len(tree_pts):
-        wl = separate_wood(xyz[tree_pts], radius=wood_radius)
+        wl = separate_wood(xyz[tree_pts], radius=wood_radius, threads=jobs)
         wood[tree_pts] = wl.wood
         params["woodleaf"] = {k: v for k, v in wl.params.items() if k != "timings"}
     t = stage("woodleaf", t)

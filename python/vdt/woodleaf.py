@@ -132,13 +132,13 @@ def _voxelise(xyz: npt.NDArray[np.float64], size: float) -> tuple[npt.NDArray[np
 
 
 def _eigen_features(support: npt.NDArray[np.float64], radius: float,
-                    k: int = _K_CAP) -> dict[str, npt.NDArray[np.float64]]:
+                    k: int = _K_CAP, threads: int = 0) -> dict[str, npt.NDArray[np.float64]]:
     """Covariance eigen-features of every support point's ``k`` nearest
     support neighbours within ``radius`` (``inf`` for plain kNN), the point
     itself included; a neighbourhood of fewer than 3 points (or of one
     place) gets linearity 0, planarity 0, scattering 1, verticality 0."""
     support = np.ascontiguousarray(support, dtype=np.float64)
-    return dict(_core.eigen_features(support, radius=float(radius), k=int(k)))
+    return dict(_core.eigen_features(support, radius=float(radius), k=int(k), threads=threads))
 
 
 def geometric_features(
@@ -188,11 +188,11 @@ def _intensity_term(intensity: Any, cloud_or_xyz: Any, n: int) -> npt.NDArray[np
 
 
 def _majority(labels: npt.NDArray[np.bool_], support: npt.NDArray[np.float64],
-              radius: float, iterations: int) -> npt.NDArray[np.bool_]:
+              radius: float, iterations: int, threads: int = 0) -> npt.NDArray[np.bool_]:
     """Majority vote of each support point's (at most :data:`_K_CAP`)
     neighbours within ``radius``, itself included; ties keep its label."""
     return _core.majority_vote(support, np.ascontiguousarray(labels, dtype=bool), radius=float(radius),
-                               k=_K_CAP, rounds=int(iterations))
+                               k=_K_CAP, rounds=int(iterations), threads=threads)
 
 
 def separate_wood(
@@ -203,6 +203,7 @@ def separate_wood(
     intensity: npt.ArrayLike | str | None = None,
     threshold: float | None = None,
     smoothing: int = 2,
+    threads: int | None = None,
 ) -> WoodLeaf:
     """Separates wood (stems, branches) from leaves in a tree point cloud.
 
@@ -222,6 +223,8 @@ def separate_wood(
             not change the answer; set the weight for calibrated real data.
         threshold: Score at or above which a point is wood (default 0.5).
         smoothing: Rounds of neighbour majority vote (0 for none).
+        threads: Threads for the features and the vote (default all cores);
+            the result does not depend on it.
 
     Returns:
         A :class:`WoodLeaf`.
@@ -238,6 +241,9 @@ def separate_wood(
         raise ValueError(f"k must be an integer of at least 3, got {k}")
     if smoothing < 0:
         raise ValueError(f"smoothing must be >= 0 rounds, got {smoothing}")
+    if threads is not None and (int(threads) != threads or threads < 1):
+        raise ValueError(f"threads must be a positive number, got {threads!r}")
+    nthreads = 0 if threads is None else int(threads)
     xyz = _as_xyz(cloud_or_xyz)
     extra = _intensity_term(intensity, cloud_or_xyz, len(xyz))
     if not (np.isfinite(radius) and radius > 0):
@@ -246,11 +252,11 @@ def separate_wood(
     support, inverse = _voxelise(xyz, radius / 4)
     t1 = time.perf_counter()
     if k is None:
-        fs = _eigen_features(support, radius)
-        fs2 = _eigen_features(support, 2 * radius)
+        fs = _eigen_features(support, radius, threads=nthreads)
+        fs2 = _eigen_features(support, 2 * radius, threads=nthreads)
     else:
-        fs = _eigen_features(support, np.inf, int(k))
-        fs2 = _eigen_features(support, np.inf, 2 * int(k))
+        fs = _eigen_features(support, np.inf, int(k), nthreads)
+        fs2 = _eigen_features(support, np.inf, 2 * int(k), nthreads)
     fs.update({f"{name}_2": v for name, v in fs2.items()})
     t2 = time.perf_counter()
 
@@ -261,7 +267,7 @@ def separate_wood(
     wood_frac = np.bincount(inverse, score >= threshold, len(support)) / np.bincount(inverse, minlength=len(support))
     lab = wood_frac >= 0.5
     if smoothing:
-        lab = _majority(lab, support, radius, smoothing)
+        lab = _majority(lab, support, radius, smoothing, nthreads)
     wood = lab[inverse]
     t3 = time.perf_counter()
     params = {
