@@ -13,7 +13,8 @@ Three parts, each a table on stdout and in ``benches/out/plot_pipeline.md``:
    real points), each in a fresh process so that its peak resident memory
    is its own. "Raw arrays" is the float64 coordinates plus the attributes
    as read (what ``vdt.read`` returns); the ratio is peak RSS minus the
-   process's RSS before reading (the interpreter and libraries) over that.
+   process's RSS before reading (the interpreter and libraries) over that
+   (peak from ``VmHWM`` of ``/proc/self/status``, so Linux only).
 3. Real plots (``--real``): trees found and their DBH on the real clouds in
    ``../shared/data/real`` (skipped, with a note, when the folder is absent).
 
@@ -86,10 +87,17 @@ def simulated() -> str:
 
 
 _CHILD = r"""
-import json, resource, sys, time
+import json, sys, time
 import vdt
 from vdt.reading import read
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+
+def hwm_kb():
+    # VmHWM, not ru_maxrss: Linux carries ru_maxrss over from the forking parent across exec
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1])
+
+base = hwm_kb()
 pc = read(sys.argv[1], progress=False)
 raw = pc.xyz.nbytes + sum(a.nbytes for a in pc.attributes.values())
 n = len(pc)
@@ -97,7 +105,7 @@ del pc
 t0 = time.perf_counter()
 res = vdt.measure_plot(sys.argv[1], progress=False)
 dt = time.perf_counter() - t0
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+peak = hwm_kb()
 print(json.dumps({"n": n, "raw": raw, "base_kb": base, "peak_kb": peak, "time": dt, "timings": res.timings,
                   "trees": len(res.trees), "ok": int((res.trees.status == "ok").sum())}))
 """
@@ -110,7 +118,9 @@ def speed() -> str:
             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     with tempfile.TemporaryDirectory() as tmp:
         sim = Path(tmp) / "rubber-5y-1.laz"
-        plot("rubber-5y", seed=1).scan(seed=1).write(sim)
+        scan = plot("rubber-5y", seed=1).scan(seed=1)
+        scan.write(sim)
+        del scan
         clouds = [("simulated rubber-5y seed 1 (LAZ)", sim)]
         if (REAL / "treeiso" / "LPine1_demo.laz").exists():
             clouds.append(("treeiso/LPine1_demo.laz", REAL / "treeiso" / "LPine1_demo.laz"))

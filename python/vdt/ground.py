@@ -118,6 +118,11 @@ def _bilinear(z: FloatArray, origin: tuple[float, float], cell: float, x: FloatA
     """Bilinear interpolation between cell centres; beyond the outer centres
     the edge cell's value holds (clamping, not a linear extrapolation that
     would run away on a tilted edge)."""
+    if len(x) > _CHUNK:
+        # in chunks: a dozen temporaries the size of a plot's cloud would
+        # otherwise be the whole pipeline's peak of memory
+        return np.concatenate([_bilinear(z, origin, cell, x[a:a + _CHUNK], y[a:a + _CHUNK])
+                               for a in range(0, len(x), _CHUNK)])
     ny, nx = z.shape
     u = np.clip((x - origin[0]) / cell - 0.5, 0.0, nx - 1)
     v = np.clip((y - origin[1]) / cell - 0.5, 0.0, ny - 1)
@@ -176,6 +181,7 @@ def remove_noise(cloud: PointCloud, *, k: int = 8, std_ratio: float = 3.0) -> tu
         mean_d[s : s + _CHUNK] = d[:, 1:].mean(axis=1)  # column 0 is the point itself
     limit = mean_d.mean() + std_ratio * mean_d.std()
     mask = mean_d <= limit
+    del tree  # before the copy: the tree of a plot holds as much again as its coordinates
     return cloud.subset(mask), mask
 
 

@@ -39,7 +39,7 @@ import pandas as pd
 
 from . import slicing
 from .export import atomic_path, write_csv
-from .ground import ground_stage
+from .ground import ground_stage, remove_noise
 from .pointcloud import PointCloud
 from .segmentation import Stem, detect_stems, segment_trees
 from .woodleaf import separate_wood
@@ -345,14 +345,17 @@ def measure_plot(
                          "coordinates must be metres (convert feet or millimetres first) and a plot at most a few km")
     t = stage("read", t)
 
-    g = ground_stage(local, use_existing=use_existing_ground)
-    kept_mask = g.kept if g.kept is not None else np.ones(n_input, bool)
+    # noise removal first and on its own, so that the full cloud can be let
+    # go before the ground stage's own copies are made: a plot is hundreds of MB
+    denoised, kept_mask = remove_noise(local)
     kept_idx = np.flatnonzero(kept_mask)
     dropped_idx = np.flatnonzero(~kept_mask)
     dropped_xyz = local.xyz[dropped_idx]
     del local, cloud
+    g = ground_stage(denoised, use_existing=use_existing_ground, denoise=False)
+    del denoised
     xyz, height = g.cloud.xyz, g.height
-    params["ground"] = g.params
+    params["ground"] = {**g.params, "denoise": True, "noise_filter": {"k": 8, "std_ratio": 3.0}}
     t = stage("ground", t)
 
     det = detect_stems(xyz, height, band=band, seed=seed)

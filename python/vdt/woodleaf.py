@@ -94,13 +94,23 @@ class WoodLeaf:
         features: Per-point arrays ``linearity``, ``planarity``,
             ``scattering``, ``verticality`` (at ``radius``) and the same with
             suffix ``_2`` (at ``2 * radius``); dimensionless, in ``[0, 1]``.
+            Computed on demand from ``support_features`` (per voxel) and
+            ``inverse`` (each point's voxel).
         params: The settings used and timings (s).
     """
 
     wood: npt.NDArray[np.bool_]
     score: npt.NDArray[np.float64]
-    features: dict[str, npt.NDArray[np.float64]]
+    support_features: dict[str, npt.NDArray[np.float64]] = field(repr=False)
+    inverse: npt.NDArray[np.int64] = field(repr=False)
     params: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def features(self) -> dict[str, npt.NDArray[np.float64]]:
+        """Per-point feature arrays, expanded on demand from the voxels'
+        (``support_features[name][inverse]``): a plot's worth of them is
+        eight float64 arrays the size of the cloud."""
+        return {name: v[self.inverse] for name, v in self.support_features.items()}
 
     @property
     def leaf(self) -> npt.NDArray[np.bool_]:
@@ -161,13 +171,12 @@ def geometric_features(
     return f, inverse, support
 
 
-def _logistic(features: dict[str, npt.NDArray[np.float64]], extra: npt.NDArray[np.float64] | None) -> npt.NDArray[np.float64]:
+def _linear(features: dict[str, npt.NDArray[np.float64]]) -> npt.NDArray[np.float64]:
+    """The logistic model's linear predictor (its log-odds of wood)."""
     z = np.full(len(features[FEATURES[0]]), WEIGHTS["intercept"])
     for name in FEATURES:
         z += WEIGHTS[name] * features[name]
-    if extra is not None:
-        z += extra
-    return 1.0 / (1.0 + np.exp(-z))
+    return z
 
 
 def _intensity_term(intensity: Any, cloud_or_xyz: Any, n: int) -> npt.NDArray[np.float64] | None:
@@ -260,8 +269,13 @@ def separate_wood(
     fs.update({f"{name}_2": v for name, v in fs2.items()})
     t2 = time.perf_counter()
 
-    features = {name: fs[name][inverse] for name in FEATURES}
-    score = _logistic(features, extra)
+    support_features = {name: fs[name] for name in FEATURES}
+    # the linear score per voxel, then per point: the same as scoring every
+    # point's copy of its voxel's features, without the copies
+    z = _linear(support_features)[inverse]
+    if extra is not None:
+        z += extra
+    score = 1.0 / (1.0 + np.exp(-z))
     # vote on voxels, not points: a voxel's points share one neighbourhood,
     # and the voxel's label is the majority of its points' scores
     wood_frac = np.bincount(inverse, score >= threshold, len(support)) / np.bincount(inverse, minlength=len(support))
@@ -276,4 +290,4 @@ def separate_wood(
         "weights": dict(WEIGHTS), "intensity_weight": INTENSITY_WEIGHT if intensity is not None else None,
         "timings": {"voxels": t1 - t0, "features": t2 - t1, "score_and_cleanup": t3 - t2, "total": t3 - t0},
     }
-    return WoodLeaf(wood=wood, score=score, features=features, params=params)
+    return WoodLeaf(wood=wood, score=score, support_features=support_features, inverse=inverse, params=params)

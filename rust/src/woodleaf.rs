@@ -104,31 +104,25 @@ pub fn majority_vote(
     if labels.len() != points.len() {
         return Err(invalid(format!("{} labels for {} points; give one label per point", labels.len(), points.len())));
     }
-    if points.len() > u32::MAX as usize {
-        return Err(invalid(format!("{} points are too many for one vote; split the cloud", points.len())));
-    }
     let mut lab = labels.to_vec();
     if rounds == 0 || points.is_empty() {
         return Ok(lab);
     }
     let grid = grid_for(points, radius, k);
-    let neighbours: Vec<Vec<u32>> = per_point(points.len(), threads, |nb, i| {
-        grid.neighbours_within(&points[i], k, radius, nb);
-        nb.iter().map(|&(_, j)| j as u32).collect()
-    })?;
+    // Neighbours are searched again every round rather than kept: a million
+    // points' lists of up to `k` neighbours would hold hundreds of megabytes,
+    // and a round's search costs well under a second.
     for _ in 0..rounds {
-        lab = neighbours
-            .iter()
-            .zip(&lab)
-            .map(|(nb, &own)| {
-                let votes = nb.iter().filter(|&&j| lab[j as usize]).count();
-                match (2 * votes).cmp(&nb.len()) {
-                    std::cmp::Ordering::Greater => true,
-                    std::cmp::Ordering::Less => false,
-                    std::cmp::Ordering::Equal => own,
-                }
-            })
-            .collect();
+        let prev = &lab;
+        lab = per_point(points.len(), threads, |nb, i| {
+            grid.neighbours_within(&points[i], k, radius, nb);
+            let votes = nb.iter().filter(|&&(_, j)| prev[j]).count();
+            match (2 * votes).cmp(&nb.len()) {
+                std::cmp::Ordering::Greater => true,
+                std::cmp::Ordering::Less => false,
+                std::cmp::Ordering::Equal => prev[i],
+            }
+        })?;
     }
     Ok(lab)
 }
