@@ -16,6 +16,7 @@ True
 from ._core import __version__
 from .amelioration import Completeness, Ellipse, FilledSlice, completeness, fill_gaps, fit_ellipse
 from .measurement import GapFill, NoiseInfo, Region, SliceMeasurement, TapeDiagnostics
+from .metrics import branch_metrics, crown_metrics, plot_summary, stem_tilt
 from .pipeline import PlotResult, measure_plot
 from .pointcloud import PointCloud
 from .reading import read
