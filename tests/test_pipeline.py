@@ -191,3 +191,37 @@ def test_short_stems_are_rejected_not_trees():
     assert len(short) == 1 and short.x.iloc[0] == pytest.approx(1.5, abs=0.02)
     assert "min_tree_height" in short.reason.iloc[0]
     assert (res.labels["tree_id"][-len(stump):] == 0).all()
+
+
+def test_branches_traced_on_request():
+    import math
+
+    rng = np.random.default_rng(3)
+
+    def tube(p0, d, r, length, n):
+        d = np.asarray(d, float) / np.linalg.norm(d)
+        a = np.cross(d, [0.0, 0.0, 1.0] if abs(d[2]) < 0.9 else [1.0, 0.0, 0.0])
+        a /= np.linalg.norm(a)
+        b = np.cross(d, a)
+        t, s = rng.uniform(0, 2 * np.pi, n), rng.uniform(0, length, n)
+        return np.asarray(p0) + np.outer(s, d) + r * (np.outer(np.cos(t), a) + np.outer(np.sin(t), b))
+
+    xy = rng.uniform(-4, 4, (40000, 2))
+    parts = [np.c_[xy, rng.normal(0, 0.005, len(xy))], tube([0, 0, 0], [0, 0, 1], 0.12, 7.0, 80000)]
+    true = []
+    for z, az in [(4.0, 0.0), (4.8, 180.0)]:
+        d = np.array([math.sin(math.radians(45)) * math.cos(math.radians(az)),
+                      math.sin(math.radians(45)) * math.sin(math.radians(az)), math.cos(math.radians(45))])
+        b = tube([0, 0, z], d, 0.035, 2.0, 15000)
+        parts.append(b[np.hypot(b[:, 0], b[:, 1]) > 0.12])
+        true.append(z)
+    res = vdt.measure_plot(vdt.PointCloud(np.vstack(parts)), progress=False, method="limit", branch_step=0.25)
+    br = res.branches.sort_values("z")
+    assert len(res.trees) == 1 and len(br) == 2
+    assert br["z"].to_numpy() == pytest.approx(true, abs=0.1)
+    assert br["included_angle"].to_numpy() == pytest.approx([45.0, 45.0], abs=5.0)
+    assert br["base_diameter"].to_numpy() == pytest.approx([0.07, 0.07], abs=0.01)
+    assert br["length"].to_numpy() == pytest.approx([2.0, 2.0], rel=0.2)
+    sec = res.sections
+    assert set(sec[sec.kind == "branch"]["branch_id"]) == {1, 2}
+    assert (sec[sec.kind == "stem"]["branch_id"] == 0).all()

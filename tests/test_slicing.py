@@ -221,3 +221,59 @@ def test_bad_inputs_raise_clear_value_errors() -> None:
         components(np.zeros((10, 3)))
     with pytest.raises(ValueError, match="finite"):
         components(np.array([[0.0, np.nan], [0.0, 0.0]]))
+
+
+def _tube(p0, d, r, length, n, rng):
+    """Points on the surface of a straight cylinder from p0 along unit d."""
+    d = np.asarray(d, float) / np.linalg.norm(d)
+    a = np.cross(d, [0.0, 0.0, 1.0] if abs(d[2]) < 0.9 else [1.0, 0.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(d, a)
+    t = rng.uniform(0, 2 * np.pi, n)
+    s = rng.uniform(0, length, n)
+    return np.asarray(p0) + np.outer(s, d) + r * (np.outer(np.cos(t), a) + np.outer(np.sin(t), b))
+
+
+def test_track_follows_a_leaning_tube_to_its_end() -> None:
+    from vdt.slicing import track
+
+    rng = np.random.default_rng(0)
+    d = np.array([math.sin(math.radians(30)), 0.0, math.cos(math.radians(30))])
+    pts = _tube([0.0, 0.0, 0.0], d, 0.05, 3.0, 30000, rng)
+    # started a little off the axis and 10 degrees off its direction
+    start = np.array([0.01, 0.0, 0.0])
+    d0 = np.array([math.sin(math.radians(20)), 0.0, math.cos(math.radians(20))])
+    out = track(pts, start, d0, 0.05, step=0.25, thickness=0.05)
+    # every 0.25 m to the end: the last slab, at 2.75 or at 3.0 (half off the end)
+    assert [round(sl.s, 2) for sl, _ in out[:11]] == [round(0.25 * k, 2) for k in range(1, 12)]
+    assert len(out) in (11, 12)
+    for sl, piece in out:
+        c2, r = vdt.slicing.centre_radius(sl.xy[piece])
+        centre = sl.centre + c2[0] * sl.u + c2[1] * sl.v
+        off = np.linalg.norm(np.cross(centre, d))  # distance from the true axis
+        assert off < 0.01 and r == pytest.approx(0.05, abs=0.005)
+    assert _angle_deg(out[-1][0].tangent, d) < 3.0
+
+
+def test_branch_seeds_find_each_branch_where_it_leaves_the_stem() -> None:
+    from vdt.slicing import branch_seeds
+
+    rng = np.random.default_rng(1)
+    stem = _tube([0.0, 0.0, 0.0], [0, 0, 1], 0.12, 8.0, 80000, rng)
+    truth = []
+    parts = [stem]
+    for z, az, angle in [(4.0, 0.0, 45.0), (4.6, 120.0, 40.0), (5.3, 240.0, 55.0)]:
+        d = np.array([math.sin(math.radians(angle)) * math.cos(math.radians(az)),
+                      math.sin(math.radians(angle)) * math.sin(math.radians(az)), math.cos(math.radians(angle))])
+        parts.append(_tube([0.0, 0.0, z], d, 0.035, 2.0, 12000, rng))
+        truth.append((np.array([0.0, 0.0, z]), d))
+    pts = np.vstack(parts)
+    # keep the branch points outside the stem (the tubes start on the axis)
+    pts = pts[(np.hypot(pts[:, 0], pts[:, 1]) > 0.11) | (pts[:, 2] < 3.5)]
+    centres = np.c_[np.zeros(17), np.zeros(17), np.arange(0.0, 8.5, 0.5)]
+    seeds = branch_seeds(pts, centres, np.full(17, 0.12), z_min=3.0)
+    assert len(seeds) == 3
+    for seed, (origin, d) in zip(seeds, truth):
+        assert _angle_deg(seed.direction, d) < 5.0
+        assert np.linalg.norm(seed.origin - origin) < 0.08
+        assert seed.radius < 0.05

@@ -77,10 +77,14 @@ class PlotResult:
             arc length); ``n_points``, ``n_wood``, ``n_sections``; ``status``
             (``"ok"``, ``"no_dbh"`` or ``"failed"``) and ``reason``.
         sections: One row per measured slice component: ``section_id``,
-            ``tree_id``, ``s`` (arc length along the stem from the ground, m),
-            ``height`` (of the axis point above the ground, m), ``is_dbh``,
-            ``kind`` (``"stem"`` or ``"branch"``), ``component`` (0 for the
-            stem, 1, 2, ... for branch cuts), ``x, y, z`` (centre of the
+            ``tree_id``, ``branch_id`` (0 the stem, 1, 2, ... a traced
+            first-order branch, -1 a cut), ``s`` (arc length, m: along the
+            stem from the ground, or along the branch from the stem axis),
+            ``height`` (of the axis point above the ground, m),
+            ``thickness`` (m), ``is_dbh``, ``kind`` (``"stem"``,
+            ``"branch"``, or ``"cut"``: another piece of a stem slice, a
+            branch or twig passing by), ``component`` (0 for the stem or
+            branch, 1, 2, ... for cuts), ``x, y, z`` (centre of the
             measured cross-section, input coordinates), ``area`` (m²),
             ``perimeter`` (m), ``girth_diameter``, ``area_diameter`` (m),
             ``n_points``, ``n_synthetic`` (gap-filling points added),
@@ -99,6 +103,13 @@ class PlotResult:
             the point was measured in, 0: none).
         source: The input: a path, or the in-memory cloud.
         offset: The local frame's origin in input coordinates (m).
+        branches: One row per traced first-order branch: ``tree_id``,
+            ``branch_id``, ``x, y, z`` (where its axis meets the stem's),
+            ``dx, dy, dz`` (its unit direction there), ``base_diameter`` (the
+            tape at its first section, m), ``length`` (along its axis from
+            the stem axis to a half step past its last section, m),
+            ``included_angle`` (degrees between stem and branch),
+            ``n_sections``.
     """
 
     trees: pd.DataFrame
@@ -110,6 +121,7 @@ class PlotResult:
     labels: dict[str, npt.NDArray[Any]] = field(repr=False)
     source: Any = field(default=None, repr=False)
     offset: FloatArray = field(default_factory=lambda: np.zeros(3))
+    branches: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=_BRANCH_COLUMNS))
 
     def summary(self) -> str:
         """A short text report: counts, timings and the trees table."""
@@ -139,6 +151,7 @@ class PlotResult:
             "trees": write_csv(self.trees, out / "trees.csv"),
             "sections": write_csv(self.sections, out / "sections.csv"),
             "rejected": write_csv(self.rejected, out / "rejected.csv"),
+            "branches": write_csv(self.branches, out / "branches.csv"),
         }
         if points:
             paths["points"] = _write_points(self, out)
@@ -255,6 +268,7 @@ def measure_plot(
     fill_gaps: bool | str = True,
     wood_radius: float = 0.1,
     min_tree_height: float = 2.0,
+    branch_step: float | None = None,
     jobs: int | None = None,
     seed: int = 0,
     progress: bool | None = None,
@@ -284,6 +298,12 @@ def measure_plot(
         use_existing_ground: Use the file's ground class (see :func:`vdt.ground.ground_stage`).
         method, noise, fill_gaps: The tape's (:func:`vdt.measure_slices`).
         wood_radius: Neighbourhood (m) of the wood/leaf features.
+        branch_step: Spacing (m) of slices along first-order branches, which
+            are then found where they leave the stem above the crown base
+            and followed outwards (:func:`vdt.slicing.branch_seeds`,
+            :func:`vdt.slicing.track`); default None, stems only. Experimental:
+            on simulated plots about 70 % of the branches are found and their
+            lengths come out short (tracking loses them in the foliage).
         min_tree_height: A detected stem whose tree does not reach this
             height (m) is a stump, post or shrub: it goes to ``rejected``
             (kind ``"short"``) and its points to no tree.
@@ -311,7 +331,7 @@ def measure_plot(
         raise ValueError(f"jobs must be a positive number of threads, got {jobs!r}")
     show = sys.stderr.isatty() if progress is None else bool(progress)
     params: dict[str, Any] = dict(step=step, thickness=thickness, max_thickness=max_thickness, dbh_height=dbh_height, band=tuple(band),
-                                  min_tree_height=min_tree_height,
+                                  min_tree_height=min_tree_height, branch_step=branch_step,
                                   voxel=voxel, use_existing_ground=use_existing_ground, method=method,
                                   noise=noise, fill_gaps=fill_gaps, wood_radius=wood_radius, jobs=jobs, seed=seed)
     timings: dict[str, float] = {}
@@ -384,12 +404,13 @@ def measure_plot(
     jobs_xy: list[FloatArray] = []
     jobs_meta: list[dict[str, Any]] = []
     slice_members: list[npt.NDArray[np.intp]] = []
+    branch_rows: list[dict[str, Any]] = []
     for stem in tqdm(stems, desc="trees", unit="tree", disable=not show, leave=False):
         idx = order[bounds[stem.tree_id]:bounds[stem.tree_id + 1]]
         row = _tree_row(stem, idx, xyz, height, wood, offset)
         try:
             _slice_tree(stem, idx, xyz, height, wood, band_mid, step, thickness, max_thickness, dbh_height, row,
-                        jobs_xy, jobs_meta, slice_members)
+                        jobs_xy, jobs_meta, slice_members, branch_step, branch_rows)
         except Exception as e:  # one bad tree must not cost the plot: record it, go on
             row["status"], row["reason"] = "failed", f"{type(e).__name__}: {e}"
         tree_rows.append(row)
@@ -401,6 +422,7 @@ def measure_plot(
     results, radii = _measure(jobs_xy, method=method, noise=noise, fill_gaps=fill_gaps, threads=jobs, seed=seed,
                               progress=show)
     sections = _sections_table(jobs_meta, jobs_xy, results, radii, offset)
+    branches = _branches_table(branch_rows, sections, offset)
     _finish_trees(tree_rows, sections, jobs_meta, jobs_xy)
     t = stage("tape", t)
     stages.close()
@@ -441,7 +463,7 @@ def measure_plot(
     trees = pd.DataFrame(tree_rows, columns=_TREE_COLUMNS)
     return PlotResult(trees, sections, rejected, params, _versions(), timings,
                       {"tree_id": tree_id, "wood_leaf": wood_leaf, "slice_id": slice_id},
-                      source, offset)
+                      source, offset, branches)
 
 
 _TREE_COLUMNS = ["tree_id", "x", "y", "z", "x_dbh", "y_dbh", "dbh", "dbh_area", "dbh_circle", "dbh_completeness",
@@ -499,10 +521,45 @@ def _tree_row(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: Fl
     }
 
 
+def _trace_branches(p: FloatArray, wood: npt.NDArray[np.intp], stem_nodes: list[tuple[FloatArray, float]],
+                    z_min: float, step: float, thickness: float, add: Any, branches: list[dict[str, Any]],
+                    tree_id: int, base_z: float) -> None:
+    """First-order branches: seeds where they leave the stem
+    (:func:`vdt.slicing.branch_seeds`), each followed outwards slice by slice
+    (:func:`vdt.slicing.track`) and queued for the tape."""
+    centres = np.array([c for c, _ in stem_nodes])
+    radii = np.array([r for _, r in stem_nodes])
+    order = np.argsort(centres[:, 2])
+    centres, radii = centres[order], radii[order]
+    everything = np.arange(len(p))
+    for seed in slicing.branch_seeds(p[wood], centres, radii, z_min=z_min - 0.3):
+        # the first cut goes through the seed itself: the branch's base.
+        # Seeds come from wood points; the branch is then followed through
+        # all the tree's points, as the wood/leaf score misses thin branches
+        start = seed.centre - step * seed.direction
+        tracked = slicing.track(p, start, seed.direction, seed.radius, step=step, thickness=thickness,
+                                s0=seed.s0 - step, max_growth=3.0, max_misses=3)
+        if len(tracked) < 2:  # a twig, a leaf cluster or a stub: not a first-order branch
+            continue
+        bid = len([b for b in branches if b["tree_id"] == tree_id]) + 1
+        for tsl, piece in tracked:
+            add(tsl, everything, piece, float(tsl.centre[2] - base_z), thickness, branch_id=bid)
+        # the included angle: between the stem's direction where the branch
+        # leaves and the branch's direction there
+        k = int(np.clip(np.searchsorted(centres[:, 2], seed.origin[2]), 1, len(centres) - 1))
+        t = centres[k] - centres[k - 1]
+        t = t / np.linalg.norm(t) if np.linalg.norm(t) > 0 else np.array([0.0, 0.0, 1.0])
+        angle = float(np.degrees(np.arccos(np.clip(abs(float(t @ seed.direction)), -1.0, 1.0))))
+        branches.append({"tree_id": tree_id, "branch_id": bid, "origin": seed.origin, "direction": seed.direction,
+                         "included_angle": angle, "length": float(tracked[-1][0].s + 0.5 * step),
+                         "n_sections": len(tracked)})
+
+
 def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: FloatArray,
                 wood: npt.NDArray[np.bool_], band_mid: float, step: float, thickness: float, max_thickness: float,
                 dbh_height: float, row: dict[str, Any], jobs_xy: list[FloatArray], jobs_meta: list[dict[str, Any]],
-                members: list[npt.NDArray[np.intp]]) -> None:
+                members: list[npt.NDArray[np.intp]], branch_step: float | None = None,
+                branches: list[dict[str, Any]] | None = None) -> None:
     """Axis, slices and components of one tree; appends its slice components
     to the batch (all of a tree's or none, so a failure leaves no half tree).
 
@@ -534,23 +591,33 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
     new_meta: list[dict[str, Any]] = []
     new_members: list[npt.NDArray[np.intp]] = []
 
+    stem_nodes: list[tuple[FloatArray, float]] = []
+    new_branches: list[dict[str, Any]] = []
+
     def add(sl: slicing.Slice, point_index: npt.NDArray[np.intp], piece: npt.NDArray[np.intp] | None,
-            axis_height: float, th: float) -> None:
+            axis_height: float, th: float, branch_id: int = 0) -> None:
+        """Queues a slice's piece (the stem's, or branch ``branch_id``'s) for
+        the tape; in a stem slice the other components too, as cuts."""
         in_piece = np.zeros(len(sl.xy), bool)
-        pieces: list[tuple[bool, npt.NDArray[np.intp]]] = []
+        pieces: list[tuple[str, npt.NDArray[np.intp]]] = []
         if piece is not None:
             in_piece[piece] = True
-            pieces.append((True, piece))
-        pieces += [(False, g) for g in slicing.components(sl.xy)
-                   if len(g) >= MIN_COMPONENT_POINTS and not in_piece[g].any()]
+            pieces.append(("stem" if branch_id == 0 else "branch", piece))
+            if branch_id == 0:
+                c2, rad = slicing.centre_radius(sl.xy[piece])
+                stem_nodes.append((sl.centre + c2[0] * sl.u + c2[1] * sl.v, rad))
+        if branch_id == 0:
+            pieces += [("cut", g) for g in slicing.components(sl.xy)
+                       if len(g) >= MIN_COMPONENT_POINTS and not in_piece[g].any()]
         comp = 1
-        for is_stem, g in pieces:
+        for kind, g in pieces:
             new_xy.append(np.ascontiguousarray(sl.xy[g]))
             new_meta.append({"tree_id": stem.tree_id, "s": sl.s, "height": axis_height, "thickness": th,
-                             "is_dbh": sl.is_dbh and is_stem, "kind": "stem" if is_stem else "branch",
-                             "component": 0 if is_stem else comp, "centre": sl.centre, "u": sl.u, "v": sl.v})
+                             "is_dbh": sl.is_dbh and kind == "stem", "kind": kind,
+                             "branch_id": branch_id if kind != "cut" else -1,
+                             "component": 0 if kind != "cut" else comp, "centre": sl.centre, "u": sl.u, "v": sl.v})
             new_members.append(idx[point_index[sl.index[g]]])
-            comp += 0 if is_stem else 1
+            comp += 1 if kind == "cut" else 0
 
     slices = slicing.cut_slices(p[near], h[near], axis, step=step, thickness=thickness, start=step,
                                 dbh_height=dbh_height, max_radius=2.0 * radius + 0.3)
@@ -569,18 +636,23 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
             continue
         add(sl, near, piece, float(axis.height(sl.s)[0]), th)
         if piece is not None and not sl.is_dbh:
-            centre2, rad = slicing._centre_radius(sl.xy[piece])
+            centre2, rad = slicing.centre_radius(sl.xy[piece])
             last = (sl, sl.centre + centre2[0] * sl.u + centre2[1] * sl.v, rad)
     if last is not None:
         sl, start, rad = last
         for tsl, piece in slicing.track(p[wi], start, sl.tangent, rad, step=step, thickness=thickness, s0=sl.s):
             add(tsl, wi, piece, float(tsl.centre[2] - axis.base_z), thickness)
+    if branch_step is not None and len(stem_nodes) >= 2:
+        _trace_branches(p, wi, stem_nodes, axis.base_z + cb, branch_step, thickness, add, new_branches,
+                        stem.tree_id, axis.base_z)
     jobs_xy.extend(new_xy)
     jobs_meta.extend(new_meta)
     members.extend(new_members)
+    if branches is not None:
+        branches.extend(new_branches)
 
 
-_SECTION_COLUMNS = ["section_id", "tree_id", "s", "height", "thickness", "is_dbh", "kind", "component", "x", "y", "z", "area",
+_SECTION_COLUMNS = ["section_id", "tree_id", "branch_id", "s", "height", "thickness", "is_dbh", "kind", "component", "x", "y", "z", "area",
                     "perimeter", "girth_diameter", "area_diameter", "n_points", "n_synthetic", "gap_filled",
                     "completeness", "coverage", "detector_radius", "closed", "error"]
 
@@ -595,7 +667,8 @@ def _sections_table(meta: list[dict[str, Any]], xys: list[FloatArray], results: 
         gf = res.gap_fill
         comp = gf.completeness if gf is not None else None
         rows.append({
-            "section_id": sid, "tree_id": m["tree_id"], "s": m["s"], "height": m["height"],
+            "section_id": sid, "tree_id": m["tree_id"], "branch_id": m["branch_id"], "s": m["s"],
+            "height": m["height"],
             "thickness": m["thickness"], "is_dbh": m["is_dbh"],
             "kind": m["kind"], "component": m["component"], "x": centre[0], "y": centre[1], "z": centre[2],
             "area": res.area if closed else np.nan, "perimeter": res.perimeter if closed else np.nan,
@@ -609,6 +682,23 @@ def _sections_table(meta: list[dict[str, Any]], xys: list[FloatArray], results: 
             "error": res.error or ("" if closed else "the detector got inside: not closed"),
         })
     return pd.DataFrame(rows, columns=_SECTION_COLUMNS)
+
+
+_BRANCH_COLUMNS = ["tree_id", "branch_id", "x", "y", "z", "dx", "dy", "dz", "base_diameter", "length",
+                   "included_angle", "n_sections"]
+
+
+def _branches_table(rows: list[dict[str, Any]], sections: pd.DataFrame, offset: FloatArray) -> pd.DataFrame:
+    out = []
+    for b in rows:
+        sec = sections[(sections.tree_id == b["tree_id"]) & (sections.branch_id == b["branch_id"]) & sections.closed]
+        base = float(sec.sort_values("s")["girth_diameter"].iloc[0]) if len(sec) else np.nan
+        o = b["origin"] + offset
+        out.append({"tree_id": b["tree_id"], "branch_id": b["branch_id"], "x": o[0], "y": o[1], "z": o[2],
+                    "dx": b["direction"][0], "dy": b["direction"][1], "dz": b["direction"][2],
+                    "base_diameter": base, "length": b["length"], "included_angle": b["included_angle"],
+                    "n_sections": b["n_sections"]})
+    return pd.DataFrame(out, columns=_BRANCH_COLUMNS)
 
 
 def _finish_trees(rows: list[dict[str, Any]], sections: pd.DataFrame, meta: list[dict[str, Any]],

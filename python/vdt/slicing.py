@@ -16,7 +16,9 @@ import numpy as np
 import numpy.typing as npt
 from numpy.polynomial import Polynomial
 
-__all__ = ["StemAxis", "Slice", "stem_axis", "cut_slices", "components", "stem_component", "track"]
+__all__ = ["StemAxis", "Slice", "BranchSeed", "stem_axis", "cut_slices", "components", "stem_component", "centre_radius",
+           "track",
+           "branch_seeds"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -431,7 +433,7 @@ def stem_component(xy: npt.ArrayLike, groups: list[npt.NDArray[np.intp]], radius
     return np.sort(np.concatenate(parts))
 
 
-def _centre_radius(xy: FloatArray) -> tuple[FloatArray, float]:
+def centre_radius(xy: FloatArray) -> tuple[FloatArray, float]:
     """Centre and radius of a slice piece: a geometric circle fit when it is
     plausible, else the bounding box's centre and half its larger side."""
     from .reference import fit_circle
@@ -527,7 +529,7 @@ def track(
                 break
             c = c_pred
             continue
-        centre2, r_new = _centre_radius(xy[piece])
+        centre2, r_new = centre_radius(xy[piece])
         if r_new > max_growth * r:
             break
         misses = 0
@@ -538,3 +540,108 @@ def track(
         t /= np.linalg.norm(t)
         c, r = new_c, max(r_new, 0.005)
     return out
+
+
+@dataclass(frozen=True)
+class BranchSeed:
+    """Where a first-order branch leaves the stem, from :func:`branch_seeds`.
+
+    Attributes:
+        centre: Centroid ``(3,)`` (m) of the branch's points in the shell round the stem.
+        direction: Unit direction ``(3,)`` of the branch there, pointing away from the stem.
+        origin: Where that line meets the stem axis ``(3,)`` (m).
+        s0: Arc length (m) from ``origin`` to ``centre`` along the branch.
+        radius: A first guess of the branch's radius (m).
+        n_points: Points of the seed cluster.
+    """
+
+    centre: FloatArray
+    direction: FloatArray
+    origin: FloatArray
+    s0: float
+    radius: float
+    n_points: int
+
+
+def branch_seeds(
+    xyz: npt.ArrayLike,
+    stem_centres: npt.ArrayLike,
+    stem_radii: npt.ArrayLike,
+    *,
+    z_min: float,
+    shell: tuple[float, float] = (0.05, 0.3),
+    eps: float = 0.05,
+    min_points: int = 15,
+) -> list[BranchSeed]:
+    """Finds the bases of first-order branches round a measured stem.
+
+    A branch leaves the stem through a shell a few centimetres to a few
+    decimetres outside its surface. The points in that shell (horizontal
+    distance from the stem axis, minus the stem's radius, within ``shell``
+    metres; above ``z_min``) are clustered by DBSCAN in 3D; each cluster of
+    ``min_points`` or more is one branch, its main direction (the cluster's
+    principal axis, turned to point away from the stem) the branch's
+    direction where it leaves.
+
+    Args:
+        xyz: Wood points of one tree ``(n, 3)`` (m).
+        stem_centres: Stem axis points ``(m, 3)`` (m), e.g. the measured
+            sections' centres, in any order; the axis between them is
+            interpolated in height.
+        stem_radii: The stem's radius ``(m,)`` (m) at those points.
+        z_min: Lowest z (m) to look at (a little under the crown base).
+        shell: Inner and outer distance (m) of the shell beyond the stem surface.
+        eps: DBSCAN radius (m).
+        min_points: Smallest cluster taken for a branch.
+
+    Returns:
+        One :class:`BranchSeed` per branch, lowest first.
+    """
+    from sklearn.cluster import DBSCAN
+
+    p = np.asarray(xyz, dtype=float)
+    c = np.asarray(stem_centres, dtype=float).reshape(-1, 3)
+    r = np.asarray(stem_radii, dtype=float).ravel()
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"xyz must have shape (n, 3), got {p.shape}")
+    if len(c) != len(r):
+        raise ValueError(f"{len(c)} stem centres but {len(r)} radii")
+    ok = np.isfinite(c).all(axis=1) & np.isfinite(r)
+    c, r = c[ok], r[ok]
+    if len(c) < 2 or len(p) == 0:
+        return []
+    order = np.argsort(c[:, 2])
+    c, r = c[order], r[order]
+    z = p[:, 2]
+    sel = (z >= z_min) & (z <= c[-1, 2] + 0.3)
+    ax = np.interp(z[sel], c[:, 2], c[:, 0])
+    ay = np.interp(z[sel], c[:, 2], c[:, 1])
+    ar = np.interp(z[sel], c[:, 2], r)
+    out_d = np.hypot(p[sel, 0] - ax, p[sel, 1] - ay) - ar
+    idx = np.flatnonzero(sel)[(out_d >= shell[0]) & (out_d <= shell[1])]
+    if len(idx) < min_points:
+        return []
+    labels = DBSCAN(eps=eps, min_samples=5).fit_predict(p[idx])
+    seeds = []
+    for k in np.unique(labels[labels >= 0]):
+        q = p[idx[labels == k]]
+        if len(q) < min_points:
+            continue
+        centre = q.mean(axis=0)
+        w, v = np.linalg.eigh(np.cov((q - centre).T))
+        d = v[:, 2]
+        sx, sy = np.interp(centre[2], c[:, 2], c[:, 0]), np.interp(centre[2], c[:, 2], c[:, 1])
+        outward = np.array([centre[0] - sx, centre[1] - sy, 0.0])
+        if float(d @ outward) < 0:
+            d = -d
+        horiz = float(np.hypot(d[0], d[1]))
+        dist = float(np.hypot(*outward[:2]))
+        # back along the branch to the stem axis; a near-vertical fit says
+        # little about where it left, so go back horizontally at most 45 deg
+        s0 = dist / max(horiz, np.sqrt(0.5))
+        origin = centre - s0 * d
+        line = (q - centre) - np.outer((q - centre) @ d, d)
+        radius = float(np.median(np.linalg.norm(line, axis=1)))
+        seeds.append(BranchSeed(centre, d, origin, float(s0), max(radius, 0.005), int(len(q))))
+    seeds.sort(key=lambda b: float(b.origin[2]))
+    return seeds
