@@ -22,7 +22,7 @@ def test_cylinders_join_each_node_to_its_parent():
     assert len(c) == 2
     assert c["parent_cylinder"].tolist() == [-1, 0]
     assert c["length"].to_numpy() == pytest.approx([0.5, 0.5])
-    assert c[["axis_x", "axis_y", "axis_z"]].to_numpy() == pytest.approx([[0, 0, 1], [0, 0, 1]])
+    assert np.allclose(c[["axis_x", "axis_y", "axis_z"]].to_numpy(), [[0, 0, 1], [0, 0, 1]])
     assert c["radius"].to_numpy() == pytest.approx([0.19, 0.17])
 
 
