@@ -44,3 +44,54 @@ def test_bad_nodes_named():
     nodes["source"] = "guessed"
     with pytest.raises(ValueError, match="sources"):
         Skeleton(1, nodes)
+
+
+def _sections(rows):
+    cols = ["section_id", "tree_id", "branch_id", "s", "kind", "x", "y", "z", "girth_diameter", "closed", "gap_filled"]
+    return pd.DataFrame(rows, columns=cols)
+
+
+def test_build_skeleton_marks_sources_bridges_gaps_and_reaches_the_top():
+    from vdt.skeleton import build_skeleton
+
+    tree = pd.Series({"tree_id": 3, "x": 1.0, "y": 2.0, "z": 10.0, "height": 6.0})
+    rows = [
+        (1, 3, 0, 0.5, "stem", 1.0, 2.0, 10.5, 0.30, True, False),
+        (2, 3, 0, 1.0, "stem", 1.0, 2.0, 11.0, 0.28, True, True),
+        (3, 3, 0, 1.5, "stem", 1.0, 2.0, 11.5, np.nan, False, False),
+        (4, 3, 0, 3.0, "stem", 1.0, 2.0, 13.0, 0.20, True, False),  # 1.0 to 2.5 m missing
+        (5, 3, -1, 3.0, "cut", 1.3, 2.0, 13.0, 0.05, True, False),
+        (6, 9, 0, 0.5, "stem", 5.0, 5.0, 0.5, 0.5, True, False),  # another tree
+    ]
+    sk = build_skeleton(tree, _sections(rows), step=0.5)
+    n = sk.nodes
+    assert n["branch_id"].eq(0).all() and n["order"].eq(0).all()
+    assert n["s"].tolist() == pytest.approx([0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 6.0])
+    assert n["source"].tolist() == ["inferred", "measured", "gap_filled", "inferred", "inferred", "inferred",
+                                    "measured", "inferred"]
+    assert n["radius"].tolist()[:7] == pytest.approx([0.15, 0.15, 0.14, 0.13, 0.12, 0.11, 0.10])
+    assert n["z"].iloc[-1] == pytest.approx(16.0) and n["radius"].iloc[-1] == 0.0
+    assert sk.info[0]["bridged"] == 2
+    assert n["section_id"].tolist()[1:3] == [1, 2]
+    assert n["parent"].tolist() == [-1, 0, 1, 2, 3, 4, 5, 6]
+
+
+def test_build_skeleton_hangs_branches_on_the_stem():
+    from vdt.skeleton import build_skeleton
+
+    tree = pd.Series({"tree_id": 1, "x": 0.0, "y": 0.0, "z": 0.0, "height": 5.0})
+    rows = [(k, 1, 0, s, "stem", 0.0, 0.0, s, 0.2, True, False) for k, s in enumerate([0.5, 1.0, 1.5, 2.0, 2.5], 1)]
+    rows += [(10, 1, 1, 0.5, "branch", 0.35, 0.0, 2.35, 0.06, True, False),
+             (11, 1, 1, 0.75, "branch", 0.53, 0.0, 2.53, 0.05, True, False)]
+    branches = pd.DataFrame([{"tree_id": 1, "branch_id": 1, "x": 0.0, "y": 0.0, "z": 2.0, "dx": 0.7071, "dy": 0.0,
+                              "dz": 0.7071, "base_diameter": 0.06, "length": 1.0, "included_angle": 45.0,
+                              "n_sections": 2}])
+    sk = build_skeleton(tree, _sections(rows), branches, step=0.5)
+    b = sk.nodes[sk.nodes.branch_id == 1]
+    assert len(b) == 4 and (b["order"] == 1).all()
+    stem_at_2 = sk.nodes[(sk.nodes.branch_id == 0) & np.isclose(sk.nodes.z, 2.0)]["node_id"].iloc[0]
+    assert b["parent"].iloc[0] == stem_at_2
+    assert b["source"].tolist() == ["inferred", "measured", "measured", "inferred"]
+    assert b["s"].iloc[-1] == pytest.approx(1.0)
+    assert sk.info[1]["included_angle"] == 45.0
+    assert len(sk.cylinders()) == len(sk.nodes) - 1

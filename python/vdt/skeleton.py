@@ -21,7 +21,7 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-__all__ = ["SOURCES", "NODE_COLUMNS", "Skeleton"]
+__all__ = ["SOURCES", "NODE_COLUMNS", "Skeleton", "build_skeleton"]
 
 #: Where a node's radius came from.
 SOURCES = ("measured", "gap_filled", "inferred")
@@ -110,3 +110,132 @@ def _empty_nodes() -> pd.DataFrame:
     return pd.DataFrame({c: pd.Series(dtype=t) for c, t in zip(
         NODE_COLUMNS, ["int64", "int64", "int64", "int64", "float64", "float64", "float64", "float64", "float64",
                        "object", "int64"])})
+
+
+def _source(row: Any) -> str:
+    if not bool(row["closed"]):
+        return "inferred"
+    return "gap_filled" if bool(row["gap_filled"]) else "measured"
+
+
+def _fill_radii(s: FloatArray, r: FloatArray) -> FloatArray:
+    """Missing radii (NaN) interpolated along the axis from the measured ones
+    (held flat beyond them); all NaN if none was measured."""
+    known = np.isfinite(r)
+    if not known.any():
+        return r
+    return np.interp(s, s[known], r[known])
+
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def build_skeleton(tree: Any, sections: pd.DataFrame, branches: pd.DataFrame | None = None, *,
+                   step: float = 0.5) -> Skeleton:
+    """One tree's skeleton from its measured sections (``PlotResult``'s tables).
+
+    The stem runs from its base on the ground (the ``x, y, z`` of the tree's
+    row) through the centre of every stem section, in arc length order, to
+    an inferred tip at the tree's height. A node's radius is half the tape's
+    girth diameter: ``"measured"`` on a closed slice, ``"gap_filled"`` where
+    gaps were filled first; a slice the tape could not close, a stretch with
+    no slice (more than 1.5 ``step`` between two: nodes are added every
+    ``step``, linearly, and counted in ``info[0]["bridged"]``), the base and
+    the tip are ``"inferred"``. Each traced branch (``branches``, with its
+    ``kind == "branch"`` sections) hangs from the stem node nearest below
+    where it leaves, starts on the stem axis and ends in an inferred tip at
+    its length.
+
+    Args:
+        tree: The tree's row of ``PlotResult.trees`` (``tree_id``, ``x``,
+            ``y``, ``z``, ``height``).
+        sections: ``PlotResult.sections`` (any trees; this tree's are used).
+        branches: ``PlotResult.branches`` (optional).
+        step: The slice spacing (m) the run used.
+
+    Returns:
+        The :class:`Skeleton`; its ``info`` holds per branch (0: the stem)
+        ``length``, ``base_diameter``, ``included_angle`` and ``bridged``.
+    """
+    tid = int(tree["tree_id"])
+    sec = sections[(sections["tree_id"] == tid) & (sections["kind"] == "stem")].sort_values("s")
+    sec = sec.drop_duplicates("s")
+    rows: list[dict[str, Any]] = []
+
+    def node(parent: int, branch: int, order: int, p: FloatArray, radius: float, s_: float, source: str,
+             section: int) -> int:
+        rows.append({"node_id": len(rows), "parent": parent, "branch_id": branch, "order": order, "x": float(p[0]),
+                     "y": float(p[1]), "z": float(p[2]), "radius": radius, "s": float(s_), "source": source,
+                     "section_id": section})
+        return len(rows) - 1
+
+    base = np.array([tree["x"], tree["y"], tree["z"]], dtype=float)
+    info: dict[int, dict[str, Any]] = {}
+    if not np.isfinite(base).all() or not len(sec):
+        return Skeleton(tid, pd.DataFrame(rows, columns=NODE_COLUMNS), info)
+    pts = sec[["x", "y", "z"]].to_numpy(dtype=float)
+    ss = sec["s"].to_numpy(dtype=float)
+    rr = np.where(sec["closed"].to_numpy(bool), 0.5 * sec["girth_diameter"].to_numpy(dtype=float), np.nan)
+    src = [_source(r) for _, r in sec.iterrows()]
+    ids = sec["section_id"].to_numpy(int)
+    # bridge the gaps: inferred nodes every step between sections too far apart
+    P, S, R, SRC, IDS = [base], [0.0], [np.nan], ["inferred"], [-1]
+
+    def push(p_: FloatArray, s_: float, r_: float, so: str, i_: int) -> None:
+        P.append(p_)
+        S.append(float(s_))
+        R.append(r_)
+        SRC.append(so)
+        IDS.append(i_)
+
+    bridged = 0
+    for k in range(len(ss)):
+        if k > 0 and ss[k] - S[-1] > 1.5 * step:
+            p0, s0 = np.asarray(P[-1]), S[-1]
+            for sj in np.arange(s0 + step, ss[k] - 0.25 * step, step):
+                f = (sj - s0) / (ss[k] - s0)
+                push((1 - f) * p0 + f * pts[k], sj, np.nan, "inferred", -1)
+                bridged += 1
+        push(pts[k], ss[k], rr[k], src[k], int(ids[k]))
+    R_arr = _fill_radii(np.array(S), np.array(R, dtype=float))
+    parent = -1
+    stem_ids = []
+    for p_, s_, r_, so, i_ in zip(P, S, R_arr, SRC, IDS):
+        parent = node(parent, 0, 0, np.asarray(p_), float(r_), s_, so, i_)
+        stem_ids.append(parent)
+    # an inferred tip at the tree's height, along the last direction
+    top = float(tree["height"])
+    last, prev = np.asarray(P[-1]), np.asarray(P[-2]) if len(P) > 1 else base
+    d = last - prev
+    if np.isfinite(top) and d[2] > 0 and base[2] + top > last[2] + 0.05:
+        tip = last + d * ((base[2] + top - last[2]) / d[2])
+        node(parent, 0, 0, tip, 0.0, S[-1] + float(np.linalg.norm(tip - last)), "inferred", -1)
+    info[0] = {"length": float(S[-1]), "bridged": bridged,
+               "base_diameter": float(2 * R_arr[0]) if np.isfinite(R_arr[0]) else np.nan, "included_angle": np.nan}
+
+    if branches is not None and len(branches):
+        stem_nodes = pd.DataFrame(rows)
+        for _, b in branches[branches["tree_id"] == tid].iterrows():
+            bid = int(b["branch_id"])
+            bs = sections[(sections["tree_id"] == tid) & (sections["branch_id"] == bid)].sort_values("s")
+            if not len(bs):
+                continue
+            origin = np.array([b["x"], b["y"], b["z"]], dtype=float)
+            below = stem_nodes[(stem_nodes["branch_id"] == 0) & (stem_nodes["z"] <= origin[2])]
+            attach = int(below["node_id"].iloc[-1]) if len(below) else 0
+            br = np.where(bs["closed"].to_numpy(bool), 0.5 * bs["girth_diameter"].to_numpy(dtype=float), np.nan)
+            bss = bs["s"].to_numpy(dtype=float)
+            br = _fill_radii(bss, br)
+            r0 = float(br[0]) if np.isfinite(br[0]) else 0.01
+            parent = node(attach, bid, 1, origin, r0, 0.0, "inferred", -1)
+            for (_, row), r_, s_ in zip(bs.iterrows(), br, bss):
+                parent = node(parent, bid, 1, np.array([row["x"], row["y"], row["z"]], dtype=float),
+                              float(r_) if np.isfinite(r_) else r0, s_, _source(row), int(row["section_id"]))
+            d = np.array([b["dx"], b["dy"], b["dz"]], dtype=float)
+            end = np.array([rows[-1]["x"], rows[-1]["y"], rows[-1]["z"]])
+            extra = float(b["length"]) - float(bss[-1])
+            if extra > 0.01:
+                node(parent, bid, 1, end + extra * d / np.linalg.norm(d), 0.0, float(b["length"]), "inferred", -1)
+            info[bid] = {"length": float(b["length"]), "base_diameter": float(b["base_diameter"]),
+                         "included_angle": float(b["included_angle"]), "bridged": 0}
+    return Skeleton(tid, pd.DataFrame(rows, columns=NODE_COLUMNS), info)
