@@ -225,3 +225,40 @@ def test_branches_traced_on_request():
     sec = res.sections
     assert set(sec[sec.kind == "branch"]["branch_id"]) == {1, 2}
     assert (sec[sec.kind == "stem"]["branch_id"] == 0).all()
+
+
+def test_tree_metrics_against_truth(scan, result):
+    truth_sec = scan.truth.sections
+    for tr, got, _ in _match(result, scan.truth.trees):
+        assert abs(got["tilt"] - tr["tilt"]) < 1.0
+        # crowns of neighbours 2 m apart in a row interlock: the segmentation
+        # splits the overlap, so widths are good to about half a metre here
+        assert abs(got["crown_width_ns"] - tr["crown_width_ns"]) < 0.5
+        assert abs(got["crown_width_ew"] - tr["crown_width_ew"]) < 0.5
+        assert 0.6 < got["crown_volume"] / tr["crown_volume"] < 1.1
+        # the stem's volume: the skeleton's frusta against the true sections
+        ts = truth_sec[(truth_sec.tree_id == tr["tree_id"]) & (truth_sec.kind == "stem")]
+        true_volume = float((ts["area"] * 0.5).sum())
+        assert got["stem_volume"] == pytest.approx(true_volume, rel=0.2)
+    summary = result.table2()
+    assert summary.loc["height", "n"] == 4 and "±" in summary.loc["height", "text"]
+
+
+def test_export_writes_meshes_cylinders_and_a_picture(result, tmp_path):
+    import trimesh
+    from matplotlib.image import imread
+
+    paths = result.export(tmp_path)
+    scene = trimesh.load(paths["mesh_glb"])
+    assert sorted(scene.geometry) == sorted(f"tree_{t}" for t in result.trees.tree_id)
+    ply = trimesh.load(paths["mesh_ply"])
+    assert len(ply.faces) > 0
+    cyl = pd.read_csv(paths["cylinders"])
+    assert len(cyl) == sum(len(sk.cylinders()) for sk in result.skeletons)
+    assert set(cyl["source"]) <= {"measured", "gap_filled", "inferred"} and "measured" in set(cyl["source"])
+    img = imread(paths["render"])
+    assert img.shape[0] > 500 and img.std() > 0.05
+    # the mesh volume of a tree is its skeleton's, to the polygon's shortfall
+    sk = result.skeletons[0]
+    assert scene.geometry[f"tree_{sk.tree_id}"].volume == pytest.approx(sk.volume(), rel=0.06)
+    assert not list(tmp_path.glob(".*"))

@@ -104,11 +104,14 @@ def measure(args: argparse.Namespace) -> int:
         return 2
     try:
         result = measure_plot(args.input, step=args.step, thickness=args.thickness, method=args.method,
-                              jobs=args.jobs, seed=args.seed, progress=not args.quiet)
+                              jobs=args.jobs, seed=args.seed, progress=not args.quiet,
+                              branch_step=0.25 if args.branches else None)
     except (ValueError, TypeError, OSError) as e:
         print(f"vdt measure: {e}", file=sys.stderr)
         return 2
     paths = result.write(args.outdir, points=not args.no_points)
+    if args.export:
+        paths.update(result.export(args.outdir))
     print(result.summary())
     for kind, path in paths.items():
         print(f"{kind}: {path}")
@@ -196,7 +199,16 @@ def demo(args: argparse.Namespace) -> int:
     false = len(result.trees) - found
     print(f"\n{found} of {len(truth)} trees found, {false} false; DBH RMSE {np.sqrt(np.mean(err ** 2)) * 100:.2f} cm "
           f"(circle fit {np.sqrt(np.nanmean((m['dbh_circle'] - m['true_dbh']) ** 2)) * 100:.2f} cm)")
+    cols = ["height", "crown_width_ns", "crown_width_ew", "crown_volume", "tilt"]
+    ours = result.table2()
+    from .metrics import plot_summary
+
+    theirs = plot_summary(truth, cols)
+    print("\nTable 2 (mean ± sd over the trees): vdt | truth")
+    for c in cols:
+        print(f"  {c:16s} {ours.loc[c, 'text']:>14s} | {theirs.loc[c, 'text']}")
     paths = result.write(outdir, points=not args.no_points)
+    paths.update(result.export(outdir))
     fig = outdir / "demo-plot.png"
     _demo_figure(result, truth, m, fig)
     for kind, path in {**paths, "figure": fig}.items():
@@ -240,6 +252,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="the random tape (walk, default) or its exact limit (faster)")
     p.add_argument("--seed", type=int, default=0, help="seed of the fits and the tape")
     p.add_argument("--no-points", action="store_true", help="do not write the labelled copy of the points")
+    p.add_argument("--export", action="store_true",
+                   help="also write the reconstructed trees: trees.ply/.obj/.glb, cylinders.csv, table2.csv, plot.png")
+    p.add_argument("--branches", action="store_true",
+                   help="trace first-order branches (experimental) for the branch columns and the skeletons")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     p.add_argument("-j", "--jobs", type=int, default=None, help="threads (default: all cores)")
     p = sub.add_parser("demo", help="simulate a 10-tree plot, measure it with the whole pipeline, compare with the truth")

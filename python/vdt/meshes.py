@@ -28,8 +28,8 @@ from .export import atomic_path, write_csv
 if TYPE_CHECKING:  # pragma: no cover
     from .skeleton import Skeleton
 
-__all__ = ["SOURCE_COLOURS", "CYLINDER_COLUMNS", "MESH_FORMATS", "skeleton_mesh", "plot_mesh", "write_mesh",
-           "write_cylinders"]
+__all__ = ["SOURCE_COLOURS", "CYLINDER_COLUMNS", "MESH_FORMATS", "skeleton_mesh", "plot_mesh", "plot_scene",
+           "write_mesh", "write_cylinders"]
 
 #: Default colour (RGBA, 0-255) of each node source: measured green,
 #: gap-filled orange, inferred grey.
@@ -105,12 +105,25 @@ def plot_mesh(skeletons: Iterable[Skeleton], *, sides: int = 12,
     return _trimesh(vertices, faces, colour)
 
 
-def write_mesh(mesh: trimesh.Trimesh, path: str | os.PathLike[str], *,
+def plot_scene(skeletons: Iterable[Skeleton], *, sides: int = 12,
+               colours: Mapping[str, Any] | None = None) -> trimesh.Scene:
+    """The trees as a scene with one named node per tree (``tree_<id>``):
+    what a glTF viewer, Blender or Unity shows as separate objects."""
+    scene = trimesh.Scene()
+    for sk in skeletons:
+        mesh = skeleton_mesh(sk, sides=sides, colours=colours)
+        if len(mesh.faces):
+            scene.add_geometry(mesh, node_name=f"tree_{sk.tree_id}", geom_name=f"tree_{sk.tree_id}")
+    return scene
+
+
+def write_mesh(mesh: trimesh.Trimesh | trimesh.Scene, path: str | os.PathLike[str], *,
                origin: Sequence[float] | None = None) -> Path:
     """Writes a mesh whole or not at all, its format from the suffix:
     ``.ply`` (binary PLY), ``.obj`` (Wavefront OBJ, colours on the vertex
     lines) or ``.glb`` (binary glTF 2.0). Vertex colours are kept in all
-    three.
+    three. A :class:`trimesh.Scene` (:func:`plot_scene`) keeps its named
+    nodes in ``.glb``; PLY holds one mesh, so a scene is joined first.
 
     PLY and glTF store coordinates as 32-bit floats (as trimesh writes
     them), which resolve only about 6 cm at 500 km (UTM eastings) and 0.5 m
@@ -137,15 +150,26 @@ def write_mesh(mesh: trimesh.Trimesh, path: str | os.PathLike[str], *,
         if o.shape != (3,) or not np.all(np.isfinite(o)):
             raise ValueError(f"origin must be three finite numbers (x, y, z), got {origin!r}")
         mesh = mesh.copy()
-        mesh.vertices = mesh.vertices - o
-    elif file_type in ("ply", "glb") and len(mesh.vertices) and np.abs(mesh.vertices).max() > 8192.0:
-        far = float(np.abs(mesh.vertices).max())
+        if isinstance(mesh, trimesh.Scene):
+            mesh.apply_translation(-o)
+        else:
+            mesh.vertices = mesh.vertices - o
+    elif file_type in ("ply", "glb") and _far(mesh) > 8192.0:
+        far = _far(mesh)
         warnings.warn(f"{path.name}: coordinates reach {far:.0f} m, where its 32-bit floats resolve only "
                       f"{float(np.spacing(np.float32(far))):.3g} m; pass origin= (e.g. the plot centre) to keep "
                       f"them exact", stacklevel=2)
+    if isinstance(mesh, trimesh.Scene) and file_type == "ply":
+        mesh = mesh.to_geometry() if len(mesh.geometry) else trimesh.Trimesh()
     with atomic_path(path) as tmp:
         mesh.export(tmp, file_type=file_type)
     return path
+
+
+def _far(mesh: trimesh.Trimesh | trimesh.Scene) -> float:
+    """The largest absolute coordinate of a mesh or scene (0 if empty)."""
+    b = mesh.bounds
+    return 0.0 if b is None else float(np.abs(b).max())
 
 
 def write_cylinders(skeletons: Iterable[Skeleton], path: str | os.PathLike[str]) -> Path:

@@ -41,7 +41,9 @@ from . import slicing
 from .export import atomic_path, write_csv
 from .ground import ground_stage, remove_noise
 from .pointcloud import PointCloud
+from .metrics import branch_metrics, crown_metrics, plot_summary, stem_tilt
 from .segmentation import Stem, detect_stems, segment_trees
+from .skeleton import Skeleton, build_skeleton
 from .woodleaf import separate_wood
 
 __all__ = ["PlotResult", "measure_plot", "WOOD_LEAF_CODES"]
@@ -122,6 +124,41 @@ class PlotResult:
     source: Any = field(default=None, repr=False)
     offset: FloatArray = field(default_factory=lambda: np.zeros(3))
     branches: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=_BRANCH_COLUMNS))
+    skeletons: list[Skeleton] = field(default_factory=list, repr=False)
+    preview: dict[str, npt.NDArray[Any]] = field(default_factory=dict, repr=False)
+
+    def table2(self) -> pd.DataFrame:
+        """The plot's trees as mean ± sd per metric, like the paper's Table 2
+        (:func:`vdt.metrics.plot_summary`), over the trees measured (``status == "ok"``)."""
+        return plot_summary(self.trees[self.trees["status"] == "ok"])
+
+    def export(self, outdir: str | os.PathLike[str], *, formats: tuple[str, ...] = ("ply", "obj", "glb"),
+               render: bool = True) -> dict[str, Path]:
+        """Writes the reconstructed trees: ``trees.<format>`` meshes of the
+        skeletons (frusta coloured by where each radius came from: measured,
+        gap-filled, inferred), ``cylinders.csv`` (TreeQSM's column layout),
+        ``table2.csv`` and, with ``render``, ``plot.png`` (the points beside
+        the trees, from two viewpoints). Each file whole or not at all.
+        Mesh coordinates are relative to :attr:`offset` (float32 formats
+        would lose centimetres on map coordinates); ``run.json`` records it."""
+        from .meshes import plot_mesh, plot_scene, write_cylinders, write_mesh
+
+        out = Path(outdir)
+        out.mkdir(parents=True, exist_ok=True)
+        paths: dict[str, Path] = {}
+        mesh = plot_mesh(self.skeletons)
+        for fmt in formats:
+            # glTF keeps one named object per tree; PLY and OBJ get one mesh
+            what = plot_scene(self.skeletons) if fmt == "glb" else mesh
+            paths[f"mesh_{fmt}"] = write_mesh(what, out / f"trees.{fmt}", origin=self.offset)
+        paths["cylinders"] = write_cylinders(self.skeletons, out / "cylinders.csv")
+        paths["table2"] = write_csv(self.table2(), out / "table2.csv")
+        if render and self.preview:
+            from .rendering import render_plot
+
+            paths["render"] = render_plot(out / "plot.png", self.preview["xyz"], self.preview["tree_id"],
+                                          self.skeletons, title=f"{len(self.skeletons)} trees")
+        return paths
 
     def summary(self) -> str:
         """A short text report: counts, timings and the trees table."""
@@ -413,6 +450,13 @@ def measure_plot(
                         jobs_xy, jobs_meta, slice_members, branch_step, branch_rows)
         except Exception as e:  # one bad tree must not cost the plot: record it, go on
             row["status"], row["reason"] = "failed", f"{type(e).__name__}: {e}"
+        try:
+            cb = row["crown_base"] if np.isfinite(row["crown_base"]) else _crown_base(
+                xyz[idx, :2], height[idx], stem, band_mid)
+            cm = crown_metrics(xyz[idx], height[idx], cb)
+            row.update({k: cm[k] for k in ("crown_width_ns", "crown_width_ew", "crown_volume")})
+        except Exception as e:  # the tree keeps its other measurements
+            row["reason"] = _join(row["reason"], f"crown metrics failed: {e}")
         tree_rows.append(row)
     for m, members in zip(jobs_meta, slice_members):
         if m["kind"] == "stem":  # a stem section's points are wood, whatever their score
@@ -460,15 +504,21 @@ def measure_plot(
         for row in tree_rows:
             row["height"] = float(max(row["height"], top[row["tree_id"]]))
             row["n_points"] += int((dropped_tree == row["tree_id"]).sum())
+    t = time.perf_counter()
+    skeletons = _skeletons_and_tree_metrics(tree_rows, sections, branches, step, branch_step is not None)
+    timings["skeleton"] = round(time.perf_counter() - t, 3)
+    timings["total"] = round(time.perf_counter() - t_start, 3)
     trees = pd.DataFrame(tree_rows, columns=_TREE_COLUMNS)
+    preview = _preview(kept_idx, xyz, offset, tree_id)
     return PlotResult(trees, sections, rejected, params, _versions(), timings,
                       {"tree_id": tree_id, "wood_leaf": wood_leaf, "slice_id": slice_id},
-                      source, offset, branches)
+                      source, offset, branches, skeletons, preview)
 
 
 _TREE_COLUMNS = ["tree_id", "x", "y", "z", "x_dbh", "y_dbh", "dbh", "dbh_area", "dbh_circle", "dbh_completeness",
-                 "dbh_gap_filled", "height", "crown_base", "stem_top", "n_points", "n_wood", "n_sections",
-                 "status", "reason"]
+                 "dbh_gap_filled", "height", "crown_base", "stem_top", "crown_width_ns", "crown_width_ew",
+                 "crown_volume", "tilt", "tilt_azimuth", "n_branches", "branch_length_mean", "included_angle_mean",
+                 "stem_volume", "n_points", "n_wood", "n_sections", "status", "reason"]
 
 
 def _drop_short(stems: list[Stem], tree_id: npt.NDArray[np.int32], height: FloatArray,
@@ -490,6 +540,41 @@ def _drop_short(stems: list[Stem], tree_id: npt.NDArray[np.int32], height: Float
         new_id[s.tree_id] = len(kept) + 1
         kept.append(replace(s, tree_id=len(kept) + 1))
     return kept, new_id[tree_id], short
+
+
+def _skeletons_and_tree_metrics(rows: list[dict[str, Any]], sections: pd.DataFrame, branches: pd.DataFrame,
+                                step: float, traced: bool) -> list[Skeleton]:
+    """Per measured tree: its skeleton, stem volume, tilt and branch metrics."""
+    skeletons = []
+    for row in rows:
+        if row["status"] == "failed" or not np.isfinite(row["x"]):
+            continue
+        sec = sections[(sections.tree_id == row["tree_id"]) & (sections.kind == "stem") & sections.is_dbh]
+        if len(sec):
+            c = sec.iloc[0]
+            try:
+                row["tilt"], row["tilt_azimuth"] = stem_tilt([row["x"], row["y"], row["z"]], [c["x"], c["y"], c["z"]])
+            except ValueError as e:
+                row["reason"] = _join(row["reason"], f"no tilt: {e}")
+        if traced:
+            b = branches[branches.tree_id == row["tree_id"]]
+            row.update(branch_metrics(b["length"].to_numpy(float), b["included_angle"].to_numpy(float)))
+        try:
+            sk = build_skeleton(pd.Series(row), sections, branches if traced else None, step=step)
+        except Exception as e:  # a tree without a skeleton keeps its table row
+            row["reason"] = _join(row["reason"], f"no skeleton: {e}")
+            continue
+        stem_only = Skeleton(sk.tree_id, sk.nodes[sk.nodes.branch_id == 0], {})
+        row["stem_volume"] = stem_only.volume()
+        skeletons.append(sk)
+    return skeletons
+
+
+def _preview(kept_idx: npt.NDArray[np.intp], xyz: FloatArray, offset: FloatArray, tree_id: npt.NDArray[np.int32],
+             max_points: int = 200_000) -> dict[str, npt.NDArray[Any]]:
+    """An even subsample of the points (input coordinates) and their trees, for pictures."""
+    take = np.linspace(0, len(xyz) - 1, min(max_points, len(xyz))).astype(np.intp) if len(xyz) else np.zeros(0, np.intp)
+    return {"xyz": xyz[take] + offset, "tree_id": tree_id[kept_idx[take]]}
 
 
 def _reattach(points: FloatArray, xyz: FloatArray, tree_id: npt.NDArray[np.int32], dtm: Any, *,
@@ -516,6 +601,9 @@ def _tree_row(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: Fl
         "x_dbh": stem.x + offset[0], "y_dbh": stem.y + offset[1],
         "dbh": np.nan, "dbh_area": np.nan, "dbh_circle": np.nan, "dbh_completeness": "", "dbh_gap_filled": False,
         "height": float(height[idx].max()) if len(idx) else np.nan, "crown_base": np.nan, "stem_top": np.nan,
+        "crown_width_ns": np.nan, "crown_width_ew": np.nan, "crown_volume": np.nan, "tilt": np.nan,
+        "tilt_azimuth": np.nan, "n_branches": np.nan, "branch_length_mean": np.nan, "included_angle_mean": np.nan,
+        "stem_volume": np.nan,
         "n_points": int(len(idx)), "n_wood": int(wood[idx].sum()), "n_sections": 0,
         "status": "ok", "reason": "", "_offset": offset,
     }
