@@ -40,8 +40,8 @@ class Skeleton:
             ... in this tree), ``parent`` (the node it hangs from; -1 for the
             stem base, the root), ``branch_id`` (0 for the stem, 1, 2, ...
             for branches), ``order`` (0 stem, 1 first-order branch, ...),
-            ``x, y, z`` (axis point, m), ``radius`` (m; girth diameter / 2
-            where measured), ``s`` (arc length from the start of its branch,
+            ``x, y, z`` (axis point, m), ``radius`` (m; half the
+            area-equivalent diameter where measured), ``s`` (arc length from the start of its branch,
             m), ``source`` (one of :data:`SOURCES`), ``section_id`` (the
             measured section, or -1).
         info: Per-branch facts (``branch_id`` to a dict: ``length`` (m),
@@ -118,6 +118,15 @@ def _source(row: Any) -> str:
     return "gap_filled" if bool(row["gap_filled"]) else "measured"
 
 
+def _diameter(sec: pd.DataFrame) -> FloatArray:
+    """The diameter a node's radius is half of: the area-equivalent one where
+    the sections have it (a frustum then holds the measured cross-section's
+    area, so volumes come out right on lobed or elliptic stems, where the
+    girth reads more), else the tape's girth diameter."""
+    col = "area_diameter" if "area_diameter" in sec.columns else "girth_diameter"
+    return sec[col].to_numpy(dtype=float)
+
+
 def _fill_radii(s: FloatArray, r: FloatArray) -> FloatArray:
     """Missing radii (NaN) interpolated along the axis from the measured ones
     (held flat beyond them); all NaN if none was measured."""
@@ -136,8 +145,11 @@ def build_skeleton(tree: Any, sections: pd.DataFrame, branches: pd.DataFrame | N
 
     The stem runs from its base on the ground (the ``x, y, z`` of the tree's
     row) through the centre of every stem section, in arc length order, to
-    an inferred tip at the tree's height. A node's radius is half the tape's
-    girth diameter: ``"measured"`` on a closed slice, ``"gap_filled"`` where
+    an inferred tip at the tree's height. A node's radius is half the
+    section's area-equivalent diameter (so that a frustum holds the measured
+    cross-section's area and volumes come out right on lobed or elliptic
+    stems, where the girth reads more; the girth diameter if the table has
+    no ``area_diameter``): ``"measured"`` on a closed slice, ``"gap_filled"`` where
     gaps were filled first; a slice the tape could not close, a stretch with
     no slice (more than 1.5 ``step`` between two: nodes are added every
     ``step``, linearly, and counted in ``info[0]["bridged"]``), the base and
@@ -175,7 +187,7 @@ def build_skeleton(tree: Any, sections: pd.DataFrame, branches: pd.DataFrame | N
         return Skeleton(tid, pd.DataFrame(rows, columns=NODE_COLUMNS), info)
     pts = sec[["x", "y", "z"]].to_numpy(dtype=float)
     ss = sec["s"].to_numpy(dtype=float)
-    rr = np.where(sec["closed"].to_numpy(bool), 0.5 * sec["girth_diameter"].to_numpy(dtype=float), np.nan)
+    rr = np.where(sec["closed"].to_numpy(bool), 0.5 * _diameter(sec), np.nan)
     src = [_source(r) for _, r in sec.iterrows()]
     ids = sec["section_id"].to_numpy(int)
     # bridge the gaps: inferred nodes every step between sections too far apart
@@ -223,7 +235,7 @@ def build_skeleton(tree: Any, sections: pd.DataFrame, branches: pd.DataFrame | N
             origin = np.array([b["x"], b["y"], b["z"]], dtype=float)
             below = stem_nodes[(stem_nodes["branch_id"] == 0) & (stem_nodes["z"] <= origin[2])]
             attach = int(below["node_id"].iloc[-1]) if len(below) else 0
-            br = np.where(bs["closed"].to_numpy(bool), 0.5 * bs["girth_diameter"].to_numpy(dtype=float), np.nan)
+            br = np.where(bs["closed"].to_numpy(bool), 0.5 * _diameter(bs), np.nan)
             bss = bs["s"].to_numpy(dtype=float)
             br = _fill_radii(bss, br)
             r0 = float(br[0]) if np.isfinite(br[0]) else 0.01

@@ -1,0 +1,97 @@
+"""Skeletons and the tree metrics of the paper's Table 2 against simulator truth.
+
+For the paper's three rubber plots (ages 5, 10, 20; ten trees; five
+scanners, 2 mrad, 4 mm noise) ``vdt.measure_plot`` runs with branch tracing
+on (``branch_step=0.25``) and every found tree (stem base within 30 cm of a
+true one) is compared with its truth:
+
+- height (target within 0.2 m), crown widths N-S and E-W (within 0.3 m),
+  stem tilt (within 1 degree): the share of trees within the target and the
+  mean absolute error;
+- first-order branches: the share of true branches found (a traced branch
+  whose origin on the stem lies within 35 cm of the true branch base
+  section), of those the share with length within 20 % and included angle
+  within 5 degrees (targets 80 %, and the two tolerances);
+- stem volume: the skeleton's frusta against the true sections (area x 0.5 m).
+
+Prints a table and writes ``benches/out/skeleton_metrics.md``. About 6
+minutes on 2 cores::
+
+    python benches/skeleton_metrics.py
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+OUT = ROOT / "benches" / "out"
+
+
+def main() -> None:
+    import vdt
+    from vdt.synthetic import plot
+
+    head = ("| plot | trees found | height within 0.2 m (MAE) | N-S width within 0.3 m (MAE) | "
+            "E-W width within 0.3 m (MAE) | tilt within 1 deg (MAE) | branches found | length within 20 % | "
+            "angle within 5 deg | stem volume / truth | time (s) |")
+    rows = [head, "|" + " --- |" * 11]
+    print(head, flush=True)
+    for preset, seed in (("rubber-5y", 0), ("rubber-10y", 1), ("rubber-20y", 2)):
+        scan = plot(preset, seed=seed).scan(seed=seed)
+        t0 = time.perf_counter()
+        res = vdt.measure_plot(scan, progress=False, branch_step=0.25)
+        dt = time.perf_counter() - t0
+        truth, sec = scan.truth.trees, scan.truth.sections
+        t = res.trees
+        err: dict[str, list[float]] = {k: [] for k in ("height", "crown_width_ns", "crown_width_ew", "tilt")}
+        vol = []
+        found = 0
+        n_true_b = n_found_b = n_len = n_ang = 0
+        for _, tr in truth.iterrows():
+            d = np.hypot(t["x"] - tr["x"], t["y"] - tr["y"])
+            if not len(d) or d.min() > 0.3:
+                continue
+            found += 1
+            got = t.loc[d.idxmin()]
+            for k in err:
+                err[k].append(abs(float(got[k]) - float(tr[k])))
+            ts = sec[(sec.tree_id == tr["tree_id"]) & (sec.kind == "stem")]
+            vol.append(float(got["stem_volume"]) / float((ts["area"] * 0.5).sum()))
+            tb = sec[(sec.tree_id == tr["tree_id"]) & (sec.kind == "branch_base")]
+            fb = res.branches[res.branches.tree_id == got["tree_id"]]
+            used: set[int] = set()
+            n_true_b += len(tb)
+            for _, b in tb.iterrows():
+                if not len(fb):
+                    break
+                dd = np.sqrt((fb.x - b.x) ** 2 + (fb.y - b.y) ** 2 + (fb.z - b.z) ** 2)
+                j = int(dd.idxmin())
+                if dd[j] > 0.35 or j in used:
+                    continue
+                used.add(j)
+                n_found_b += 1
+                n_len += abs(fb.loc[j, "length"] / b["length"] - 1) <= 0.2
+                n_ang += abs(fb.loc[j, "included_angle"] - b["included_angle"]) <= 5.0
+
+        def cell(k: str, tol: float) -> str:
+            e = np.array(err[k])
+            return f"{np.mean(e <= tol):.0%} ({np.mean(e):.2f})" if len(e) else "--"
+
+        pct = lambda a, b: f"{a / b:.0%}" if b else "--"  # noqa: E731
+        rows.append(f"| {preset} seed {seed} | {found}/{len(truth)} | {cell('height', 0.2)} | "
+                    f"{cell('crown_width_ns', 0.3)} | {cell('crown_width_ew', 0.3)} | {cell('tilt', 1.0)} | "
+                    f"{n_found_b}/{n_true_b} ({pct(n_found_b, n_true_b)}) | {pct(n_len, n_found_b)} | "
+                    f"{pct(n_ang, n_found_b)} | {np.median(vol):.2f} (median) | {dt:.0f} |")
+        print(rows[-1], flush=True)
+    OUT.mkdir(parents=True, exist_ok=True)
+    (OUT / "skeleton_metrics.md").write_text(f"# Skeletons and Table 2 metrics ({time.strftime('%Y-%m-%d')})\n\n"
+                                             + "\n".join(rows) + "\n")
+    print(f"\nwritten: {OUT / 'skeleton_metrics.md'}")
+
+
+if __name__ == "__main__":
+    main()
