@@ -472,10 +472,12 @@ def track(
     found (:func:`components`), the piece being followed is picked
     (:func:`stem_component`), and its centre and radius update the axis
     point, the direction (the mean of the old one and the last move: sweep
-    is followed, a single bad centre is not) and the radius. Tracking stops
-    after ``max_misses`` consecutive slices without the piece, when the
-    piece grows beyond ``max_growth`` times the radius (the cut ran into a
-    fork or a whorl), or after ``max_slices``.
+    is followed, a single bad centre is not) and the radius. A piece that
+    grows beyond ``max_growth`` times the radius (the cut ran into leaves, a
+    twig or a fork) is cut down to its points within 1.5 radii of the
+    predicted axis, or counts as a miss. Tracking stops after
+    ``max_misses`` consecutive slices without the piece, or after
+    ``max_slices``.
 
     Use it above the crown base, where a fitted axis is pulled about by
     branches but the stem is still a clear ring in each slice.
@@ -531,7 +533,18 @@ def track(
             continue
         centre2, r_new = centre_radius(xy[piece])
         if r_new > max_growth * r:
-            break
+            # the piece ran into leaves, a twig or a fork: keep only its
+            # points near the predicted axis; if too few, a miss
+            near = piece[np.linalg.norm(xy[piece], axis=1) <= 1.5 * r + 0.01]
+            if len(near) >= 5:
+                centre2, r_new = centre_radius(xy[near])
+            if len(near) < 5 or r_new > max_growth * r:
+                misses += 1
+                if misses > max_misses:
+                    break
+                c = c_pred
+                continue
+            piece = near
         misses = 0
         new_c = c_pred + centre2[0] * u + centre2[1] * v
         out.append((Slice(s, c_pred, t, xy, idx, False, u, v), piece))
