@@ -43,9 +43,9 @@ def test_every_tree_found_once_with_its_dbh(scan, result):
         assert off < 0.03  # stem base within 3 cm
         assert got["status"] == "ok", got["reason"]
         assert got["dbh"] == pytest.approx(tr["dbh"], abs=0.01)
-        # (sparse twig tips at the top are dropped as noise by the outlier
-        # filter: the height is short by up to half a metre at 4 mrad)
-        assert tr["height"] - 0.6 < got["height"] < tr["height"] + 0.1
+        # (the outlier filter drops sparse twig tips; they are given back to
+        # the tree they touch, so the top is kept)
+        assert got["height"] == pytest.approx(tr["height"], abs=0.2)
         assert got["n_points"] > 10_000
 
 

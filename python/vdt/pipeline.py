@@ -578,19 +578,30 @@ def _preview(kept_idx: npt.NDArray[np.intp], xyz: FloatArray, offset: FloatArray
 
 
 def _reattach(points: FloatArray, xyz: FloatArray, tree_id: npt.NDArray[np.int32], dtm: Any, *,
-              reach: float, min_height: float = 0.3) -> npt.NDArray[np.int32]:
+              reach: float, min_height: float = 0.3, rounds: int = 4) -> npt.NDArray[np.int32]:
     """Tree of each of ``points``: that of the nearest tree point within
-    ``reach`` (m), if the point is ``min_height`` above the terrain; else 0."""
+    ``reach`` (m), if the point is ``min_height`` above the terrain; else 0.
+    Points given a tree then reach further ones, for ``rounds`` rounds: a
+    sparse twig tip is a chain of isolated points, not one."""
     from scipy.spatial import cKDTree
 
     out = np.zeros(len(points), np.int32)
     on_tree = np.flatnonzero(tree_id > 0)
     if not len(points) or not len(on_tree):
         return out
-    up = np.flatnonzero(points[:, 2] - dtm.height(points[:, 0], points[:, 1]) >= min_height)
-    d, j = cKDTree(xyz[on_tree]).query(points[up], distance_upper_bound=reach, workers=-1)
-    hit = np.isfinite(d)
-    out[up[hit]] = tree_id[on_tree[j[hit]]]
+    todo = np.flatnonzero(points[:, 2] - dtm.height(points[:, 0], points[:, 1]) >= min_height)
+    ref, ref_id = xyz[on_tree], tree_id[on_tree]
+    for _ in range(rounds):
+        if not len(todo):
+            break
+        d, j = cKDTree(ref).query(points[todo], distance_upper_bound=reach, workers=-1)
+        hit = np.isfinite(d)
+        if not hit.any():
+            break
+        got = todo[hit]
+        out[got] = ref_id[j[hit]]
+        ref, ref_id = points[got], out[got]
+        todo = todo[~hit]
     return out
 
 
