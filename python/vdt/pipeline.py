@@ -631,6 +631,7 @@ def _trace_branches(p: FloatArray, wood: npt.NDArray[np.intp], stem_nodes: list[
     order = np.argsort(centres[:, 2])
     centres, radii = centres[order], radii[order]
     everything = np.arange(len(p))
+    taken: list[FloatArray] = []
     for seed in slicing.branch_seeds(p[wood], centres, radii, z_min=z_min - 0.3):
         # the first cut goes through the seed itself: the branch's base.
         # Seeds come from wood points; the branch is then followed through
@@ -638,13 +639,23 @@ def _trace_branches(p: FloatArray, wood: npt.NDArray[np.intp], stem_nodes: list[
         start = seed.centre - step * seed.direction
         tracked = slicing.track(p, start, seed.direction, seed.radius, step=step, thickness=thickness,
                                 s0=seed.s0 - step, max_growth=3.0, max_misses=3)
-        if len(tracked) < 2:  # a twig, a leaf cluster or a stub: not a first-order branch
+        # a twig, a leaf cluster or a stub is not a first-order branch: those
+        # are a metre long and more, so three slices at least
+        if len(tracked) < 3:
             continue
+        # the same branch reached from a second seed: its pieces overlap the first's
+        path = np.array([sl.centre + c2[0] * sl.u + c2[1] * sl.v
+                         for sl, c2 in ((sl, slicing.centre_radius(sl.xy[pc])[0]) for sl, pc in tracked)])
+        if taken and min(float(np.min(np.linalg.norm(q[:, None, :] - path[None, :, :], axis=2)))
+                         for q in taken) < 0.1:
+            continue
+        taken.append(path)
         bid = len([b for b in branches if b["tree_id"] == tree_id]) + 1
         for tsl, piece in tracked:
             add(tsl, everything, piece, float(tsl.centre[2] - base_z), thickness, branch_id=bid)
         # the included angle: between the stem's direction where the branch
-        # leaves and the branch's direction there
+        # leaves and the branch's direction there (the seed cluster's axis:
+        # the chord to pieces further out bends with the leaves round them)
         k = int(np.clip(np.searchsorted(centres[:, 2], seed.origin[2]), 1, len(centres) - 1))
         t = centres[k] - centres[k - 1]
         t = t / np.linalg.norm(t) if np.linalg.norm(t) > 0 else np.array([0.0, 0.0, 1.0])
