@@ -108,7 +108,7 @@ def test_cli_measure_on_a_laz_copies_records_and_adds_labels(scan, tmp_path, cap
     src = tmp_path / "plot.laz"
     scan.points.subset(np.arange(len(scan.points)) % 2 == 0).write(src)
     out = tmp_path / "out"
-    assert main(["measure", str(src), "-o", str(out), "-q", "--method", "limit"]) == 0
+    assert main(["measure", str(src), "-o", str(out), "-q", "--method", "limit", "--export"]) == 0
     text = capsys.readouterr().out
     assert "4 trees detected" in text
     las = laspy.read(out / "points.laz")
@@ -118,6 +118,8 @@ def test_cli_measure_on_a_laz_copies_records_and_adds_labels(scan, tmp_path, cap
     ours, true = np.asarray(las["vdt_tree_id"]) > 0, np.asarray(orig["tree_id"]) >= 0
     assert (ours & true).sum() > 0.95 * true.sum() and (ours & ~true).sum() < 0.01 * true.sum()
     assert (out / "trees.csv").exists() and (out / "run.json").exists()
+    for name in ("trees.glb", "trees.ply", "trees.obj", "cylinders.csv", "table2.csv", "plot.png"):
+        assert (out / name).stat().st_size > 0
 
 
 def test_a_failing_tree_is_recorded_and_the_run_goes_on(scan, monkeypatch):

@@ -76,8 +76,15 @@ class PlotResult:
             low), ``dbh_gap_filled``; ``height`` (highest point above the
             terrain, m); ``crown_base`` (estimated height of the lowest
             branches, m); ``stem_top`` (highest measured stem section, m of
-            arc length); ``n_points``, ``n_wood``, ``n_sections``; ``status``
-            (``"ok"``, ``"no_dbh"`` or ``"failed"``) and ``reason``.
+            arc length); the metrics of the paper's Table 2:
+            ``crown_width_ns``, ``crown_width_ew`` (m), ``crown_volume``
+            (convex hull of the points above the crown base, m³), ``tilt``
+            and ``tilt_azimuth`` (degrees, base to the DBH section's centre),
+            ``n_branches``, ``branch_length_mean`` (m) and
+            ``included_angle_mean`` (degrees; with ``branch_step`` only);
+            ``stem_volume`` (the stem skeleton's frusta, m³); ``n_points``,
+            ``n_wood``, ``n_sections``; ``status`` (``"ok"``, ``"no_dbh"`` or
+            ``"failed"``) and ``reason``.
         sections: One row per measured slice component: ``section_id``,
             ``tree_id``, ``branch_id`` (0 the stem, 1, 2, ... a traced
             first-order branch, -1 a cut), ``s`` (arc length, m: along the
@@ -100,6 +107,9 @@ class PlotResult:
         params: Every setting of the run.
         versions: Versions of vdt, Python and the libraries.
         timings: Seconds per stage.
+        skeletons: One :class:`vdt.skeleton.Skeleton` per measured tree.
+        preview: An even subsample of the points (``xyz``, input
+            coordinates, and ``tree_id``) for :meth:`export`'s picture.
         labels: Per input point: ``tree_id`` (0: none), ``wood_leaf``
             (:data:`WOOD_LEAF_CODES`) and ``slice_id`` (the ``section_id``
             the point was measured in, 0: none).
