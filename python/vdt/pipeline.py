@@ -309,6 +309,7 @@ def measure_plot(
     dbh_height: float = 1.3,
     band: tuple[float, float] = (1.0, 1.6),
     voxel: float = 0.08,
+    max_gap: float = 0.5,
     use_existing_ground: bool | Literal["auto"] = "auto",
     method: Literal["walk", "limit"] = "walk",
     noise: Literal["compensate", "denoise", "off"] = "compensate",
@@ -342,6 +343,8 @@ def measure_plot(
         dbh_height: Breast height along the stem (m).
         band: Heights (m) searched for stems (:func:`vdt.segmentation.detect_stems`).
         voxel: Graph cell (m) of the tree segmentation.
+        max_gap: Widest occlusion gap (m) a crown part cut off from every
+            stem is carried across to the nearest tree.
         use_existing_ground: Use the file's ground class (see :func:`vdt.ground.ground_stage`).
         method, noise, fill_gaps: The tape's (:func:`vdt.measure_slices`).
         wood_radius: Neighbourhood (m) of the wood/leaf features.
@@ -379,7 +382,7 @@ def measure_plot(
     show = sys.stderr.isatty() if progress is None else bool(progress)
     params: dict[str, Any] = dict(step=step, thickness=thickness, max_thickness=max_thickness, dbh_height=dbh_height, band=tuple(band),
                                   min_tree_height=min_tree_height, branch_step=branch_step,
-                                  voxel=voxel, use_existing_ground=use_existing_ground, method=method,
+                                  voxel=voxel, max_gap=max_gap, use_existing_ground=use_existing_ground, method=method,
                                   noise=noise, fill_gaps=fill_gaps, wood_radius=wood_radius, jobs=jobs, seed=seed)
     timings: dict[str, float] = {}
     stages = tqdm(total=6, desc="vdt", unit="stage", disable=not show, leave=False)
@@ -426,7 +429,7 @@ def measure_plot(
     t = stage("ground", t)
 
     det = detect_stems(xyz, height, band=band, seed=seed)
-    seg = segment_trees(xyz, height, det, exclude=g.ground, voxel=voxel)
+    seg = segment_trees(xyz, height, det, exclude=g.ground, voxel=voxel, max_gap=max_gap)
     params["detection"], params["segmentation"] = det.params, seg.params
     stems, tree_of, short = _drop_short(det.stems, seg.tree_id, height, min_tree_height)
     # the outlier filter is there for the ground's sake; sparse twig tips and
