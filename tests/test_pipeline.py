@@ -167,13 +167,17 @@ def test_bad_inputs_named(tmp_path):
     assert main(["measure", str(missing), "-o", str(tmp_path / "o")]) == 2
 
 
-def test_a_plot_without_trees_gives_empty_tables():
+def test_a_plot_without_trees_gives_empty_tables(tmp_path):
     rng = np.random.default_rng(1)
     xy = rng.uniform(0, 10, (20000, 2))
     ground = np.c_[xy, 0.02 * xy[:, 0] + rng.normal(0, 0.01, len(xy))]
     res = vdt.measure_plot(vdt.PointCloud(ground), progress=False)
     assert len(res.trees) == 0 and len(res.sections) == 0
     assert (res.labels["tree_id"] == 0).all()
+    assert (res.table2()["n"] == 0).all()
+    paths = {**res.write(tmp_path), **res.export(tmp_path)}
+    assert all(p.exists() for p in paths.values())
+    assert len(pd.read_csv(paths["trees"])) == 0
 
 
 def test_short_stems_are_rejected_not_trees():

@@ -145,6 +145,8 @@ def write_mesh(mesh: trimesh.Trimesh | trimesh.Scene, path: str | os.PathLike[st
     if file_type is None:
         raise ValueError(f"cannot write a mesh as {path.name!r}: the suffix must be one of "
                          f"{', '.join(MESH_FORMATS)} (got {path.suffix or 'none'!r})")
+    if isinstance(mesh, trimesh.Scene) and not len(mesh.geometry):
+        mesh = trimesh.Trimesh()  # a plot without trees: an empty file, not an error
     if origin is not None:
         o = np.asarray(origin, dtype=float)
         if o.shape != (3,) or not np.all(np.isfinite(o)):

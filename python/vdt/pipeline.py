@@ -522,6 +522,11 @@ def measure_plot(
     timings["skeleton"] = round(time.perf_counter() - t, 3)
     timings["total"] = round(time.perf_counter() - t_start, 3)
     trees = pd.DataFrame(tree_rows, columns=_TREE_COLUMNS)
+    if not len(trees):  # typed even when empty, so tables and summaries of no trees still work
+        trees = trees.astype({c: float for c in _TREE_COLUMNS
+                              if c not in ("tree_id", "dbh_completeness", "dbh_gap_filled", "status", "reason")})
+        trees = trees.astype({"tree_id": int, "dbh_gap_filled": bool, "dbh_completeness": str, "status": str,
+                              "reason": str})
     preview = _preview(kept_idx, xyz, offset, tree_id)
     return PlotResult(trees, sections, rejected, params, _versions(), timings,
                       {"tree_id": tree_id, "wood_leaf": wood_leaf, "slice_id": slice_id},
