@@ -21,6 +21,7 @@ from .pipeline import PlotResult, measure_plot
 from .pointcloud import PointCloud
 from .reading import read
 from .reference import CIRCLE_METHODS, CYLINDER_METHODS, CircleFit, CylinderFit, fit_circle, fit_cylinder
+from .skeleton import Skeleton, build_skeleton
 from .tape import default_params, measure_slice, measure_slices
 
 __all__ = [
@@ -36,9 +37,13 @@ __all__ = [
     "PlotResult",
     "PointCloud",
     "Region",
+    "Skeleton",
     "SliceMeasurement",
     "TapeDiagnostics",
     "__version__",
+    "branch_metrics",
+    "build_skeleton",
+    "crown_metrics",
     "completeness",
     "default_params",
     "fill_gaps",
@@ -48,5 +53,7 @@ __all__ = [
     "measure_plot",
     "measure_slice",
     "measure_slices",
+    "plot_summary",
     "read",
+    "stem_tilt",
 ]
