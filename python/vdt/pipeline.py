@@ -29,7 +29,6 @@ import platform
 import sys
 import time
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Literal
 
@@ -459,8 +458,8 @@ def measure_plot(
         idx = order[bounds[stem.tree_id]:bounds[stem.tree_id + 1]]
         row = _tree_row(stem, idx, xyz, height, wood, offset)
         try:
-            _slice_tree(stem, idx, xyz, height, wood, band_mid, step, thickness, max_thickness, dbh_height, row,
-                        jobs_xy, jobs_meta, slice_members, branch_step, branch_rows)
+            _slice_tree(stem, idx, xyz, height, wood, offset, band_mid, step, thickness, max_thickness, dbh_height,
+                        row, jobs_xy, jobs_meta, slice_members, branch_step, branch_rows)
         except Exception as e:  # one bad tree must not cost the plot: record it, go on
             row["status"], row["reason"] = "failed", f"{type(e).__name__}: {e}"
         try:
@@ -480,7 +479,7 @@ def measure_plot(
                               progress=show)
     sections = _sections_table(jobs_meta, jobs_xy, results, radii, offset)
     branches = _branches_table(branch_rows, sections, offset)
-    _finish_trees(tree_rows, sections, jobs_meta, jobs_xy)
+    _finish_trees(tree_rows, sections, jobs_xy)
     t = stage("tape", t)
     stages.close()
     timings["total"] = round(t - t_start, 3)
@@ -634,7 +633,7 @@ def _tree_row(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: Fl
         "tilt_azimuth": np.nan, "n_branches": np.nan, "branch_length_mean": np.nan, "included_angle_mean": np.nan,
         "stem_volume": np.nan,
         "n_points": int(len(idx)), "n_wood": int(wood[idx].sum()), "n_sections": 0,
-        "status": "ok", "reason": "", "_offset": offset,
+        "status": "ok", "reason": "",
     }
 
 
@@ -662,8 +661,7 @@ def _trace_branches(p: FloatArray, wood: npt.NDArray[np.intp], stem_nodes: list[
         if len(tracked) < 3:
             continue
         # the same branch reached from a second seed: its pieces overlap the first's
-        path = np.array([sl.centre + c2[0] * sl.u + c2[1] * sl.v
-                         for sl, c2 in ((sl, slicing.centre_radius(sl.xy[pc])[0]) for sl, pc in tracked)])
+        path = np.array([sl.centre for sl, _ in tracked])  # the axis points each slice was cut at
         if taken and min(float(np.min(np.linalg.norm(q[:, None, :] - path[None, :, :], axis=2)))
                          for q in taken) < 0.1:
             continue
@@ -684,7 +682,7 @@ def _trace_branches(p: FloatArray, wood: npt.NDArray[np.intp], stem_nodes: list[
 
 
 def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: FloatArray,
-                wood: npt.NDArray[np.bool_], band_mid: float, step: float, thickness: float, max_thickness: float,
+                wood: npt.NDArray[np.bool_], offset: FloatArray, band_mid: float, step: float, thickness: float, max_thickness: float,
                 dbh_height: float, row: dict[str, Any], jobs_xy: list[FloatArray], jobs_meta: list[dict[str, Any]],
                 members: list[npt.NDArray[np.intp]], branch_step: float | None = None,
                 branches: list[dict[str, Any]] | None = None) -> None:
@@ -709,7 +707,7 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
         sel = corridor & (h <= top + 0.25)
         row["reason"] = _join(row["reason"], "few wood points on the stem: axis from all points")
     axis = slicing.stem_axis(p[sel], h[sel], max_height=top)
-    row["x"], row["y"], row["z"] = axis.point(0.0)[0] + row["_offset"]
+    row["x"], row["y"], row["z"] = axis.point(0.0)[0] + offset
     # the stem corridor counts whatever the wood/leaf score says: the score
     # is least sure on the stem just below and in the crown (leaves around,
     # few points), and the slices' components sort stem from the rest anyway
@@ -723,9 +721,11 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
     new_branches: list[dict[str, Any]] = []
 
     def add(sl: slicing.Slice, point_index: npt.NDArray[np.intp], piece: npt.NDArray[np.intp] | None,
-            axis_height: float, th: float, branch_id: int = 0) -> None:
+            axis_height: float, th: float, branch_id: int = 0,
+            groups: list[npt.NDArray[np.intp]] | None = None) -> None:
         """Queues a slice's piece (the stem's, or branch ``branch_id``'s) for
-        the tape; in a stem slice the other components too, as cuts."""
+        the tape; in a stem slice the other components (``groups``, found
+        here unless given) too, as cuts."""
         in_piece = np.zeros(len(sl.xy), bool)
         pieces: list[tuple[str, npt.NDArray[np.intp]]] = []
         if piece is not None:
@@ -735,7 +735,7 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
                 c2, rad = slicing.centre_radius(sl.xy[piece])
                 stem_nodes.append((sl.centre + c2[0] * sl.u + c2[1] * sl.v, rad))
         if branch_id == 0:
-            pieces += [("cut", g) for g in slicing.components(sl.xy)
+            pieces += [("cut", g) for g in (slicing.components(sl.xy) if groups is None else groups)
                        if len(g) >= MIN_COMPONENT_POINTS and not in_piece[g].any()]
         comp = 1
         for kind, g in pieces:
@@ -752,20 +752,21 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
     last = None
     for sl in slices:
         th = thickness
-        piece = slicing.stem_component(sl.xy, slicing.components(sl.xy), radius) if len(sl.xy) else None
+        groups = slicing.components(sl.xy)
+        piece = slicing.stem_component(sl.xy, groups, radius) if len(sl.xy) else None
         # a sparse scan leaves a thin slab a few points: thicken it (the cut
         # stays perpendicular to the axis, so a leaning stem stays round)
         while (piece is None or len(piece) < MIN_SLICE_POINTS) and 2 * th <= max_thickness + 1e-9:
             th *= 2
             sl = slicing.cut_slices(p[near], h[near], axis, step=step, thickness=th, start=sl.s, stop=sl.s,
                                     dbh_height=sl.s if sl.is_dbh else np.nan, max_radius=2.0 * radius + 0.3)[0]
-            piece = slicing.stem_component(sl.xy, slicing.components(sl.xy), radius) if len(sl.xy) else None
+            groups = slicing.components(sl.xy)
+            piece = slicing.stem_component(sl.xy, groups, radius) if len(sl.xy) else None
         if len(sl.xy) < MIN_COMPONENT_POINTS:
             continue
-        add(sl, near, piece, float(axis.height(sl.s)[0]), th)
+        add(sl, near, piece, float(axis.height(sl.s)[0]), th, groups=groups)
         if piece is not None and not sl.is_dbh:
-            centre2, rad = slicing.centre_radius(sl.xy[piece])
-            last = (sl, sl.centre + centre2[0] * sl.u + centre2[1] * sl.v, rad)
+            last = (sl, *stem_nodes[-1])  # the centre and radius add() just found
     if last is not None:
         sl, start, rad = last
         for tsl, piece in slicing.track(p[wi], start, sl.tangent, rad, step=step, thickness=thickness, s0=sl.s):
@@ -829,14 +830,12 @@ def _branches_table(rows: list[dict[str, Any]], sections: pd.DataFrame, offset: 
     return pd.DataFrame(out, columns=_BRANCH_COLUMNS)
 
 
-def _finish_trees(rows: list[dict[str, Any]], sections: pd.DataFrame, meta: list[dict[str, Any]],
-                  xys: list[FloatArray]) -> None:
+def _finish_trees(rows: list[dict[str, Any]], sections: pd.DataFrame, xys: list[FloatArray]) -> None:
     from .reference import fit_circle
 
     by_tree = {tid: g for tid, g in sections.groupby("tree_id")} if len(sections) else {}
     xy_by_id = dict(zip(sections["section_id"], xys)) if len(sections) else {}
     for row in rows:
-        row.pop("_offset", None)
         if row["status"] == "failed":
             continue
         sec = by_tree.get(row["tree_id"])

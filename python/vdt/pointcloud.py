@@ -127,3 +127,33 @@ def _las_type(values: npt.NDArray[Any]) -> type:
     return dt.type
 
 
+def voxelise(xyz: npt.NDArray[np.float64], size: float) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """Thins points to cubic voxels of ``size`` metres: the centroid of each
+    occupied voxel ``(m, 3)`` (in the order of the voxels' grid indices) and
+    each point's voxel index ``(n,)``."""
+    cell = np.floor((xyz - xyz.min(axis=0)) / size).astype(np.int64)
+    # one integer key per cell; sorted unique keeps the result deterministic
+    dims = cell.max(axis=0) + 1
+    key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
+    _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+    inverse = inverse.ravel()
+    centroid = np.stack([np.bincount(inverse, xyz[:, j], len(counts)) for j in range(3)], axis=1) / counts[:, None]
+    return centroid, inverse
+
+
+def points_and_heights(xyz: npt.ArrayLike, height: npt.ArrayLike) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """``xyz (n, 3)`` and ``height (n,)`` (m) as float arrays, checked: the
+    shapes match, there are points, all finite; else a ``ValueError`` saying so."""
+    p = np.asarray(xyz, dtype=float)
+    h = np.asarray(height, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"xyz must have shape (n, 3), got {p.shape}")
+    if h.ndim != 1:
+        raise ValueError(f"height must have shape (n,), got {h.shape}")
+    if len(h) != len(p):
+        raise ValueError(f"xyz has {len(p)} points but height has {len(h)} values")
+    if len(p) == 0:
+        raise ValueError("no points given")
+    if not (np.isfinite(p).all() and np.isfinite(h).all()):
+        raise ValueError("xyz and height must be finite (no NaN or inf)")
+    return p, h

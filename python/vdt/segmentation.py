@@ -34,10 +34,11 @@ from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
+from .pointcloud import points_and_heights, voxelise
+
 __all__ = ["Stem", "StemDetection", "Segmentation", "detect_stems", "segment_trees"]
 
 FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
 
 #: ``tree_id`` of points that belong to no tree (ground, unreachable clutter).
 UNASSIGNED = 0
@@ -83,18 +84,6 @@ class StemDetection:
     stems: list[Stem]
     rejected: list[dict[str, Any]]
     params: dict[str, Any]
-
-
-def _check_xyz_height(xyz: npt.ArrayLike, height: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
-    p = np.asarray(xyz, dtype=float)
-    h = np.asarray(height, dtype=float)
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise ValueError(f"xyz must have shape (n, 3) in metres, got {p.shape}")
-    if h.shape != (len(p),):
-        raise ValueError(f"height must have one value per point, got shape {h.shape} for {len(p)} points")
-    if not (np.isfinite(p).all() and np.isfinite(h).all()):
-        raise ValueError("xyz and height must be finite (no NaN or inf); drop or repair those points first")
-    return p, h
 
 
 def _lean(xy: FloatArray, hz: FloatArray, layers: FloatArray) -> FloatArray:
@@ -222,7 +211,7 @@ def detect_stems(
     Raises:
         ValueError: Bad shapes, NaN, a band not increasing, non-positive sizes.
     """
-    p, h = _check_xyz_height(xyz, height)
+    p, h = points_and_heights(xyz, height)
     lo, hi = float(band[0]), float(band[1])
     if not (np.isfinite(lo) and np.isfinite(hi) and 0 <= lo < hi):
         raise ValueError(f"band must be (low, high) heights in metres with 0 <= low < high, got {band}")
@@ -303,15 +292,6 @@ class Segmentation:
     params: dict[str, Any]
 
 
-def _voxelise(p: FloatArray, size: float) -> tuple[FloatArray, IntArray]:
-    key = np.floor((p - p.min(axis=0)) / size).astype(np.int64)
-    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    inverse = inverse.ravel()
-    counts = np.bincount(inverse)
-    centroid = np.stack([np.bincount(inverse, p[:, d]) / counts for d in range(3)], axis=1)
-    return centroid, inverse
-
-
 def segment_trees(
     xyz: npt.ArrayLike,
     height: npt.ArrayLike,
@@ -345,7 +325,7 @@ def segment_trees(
     Raises:
         ValueError: Bad shapes, NaN, non-positive sizes, a mask of the wrong length.
     """
-    p, h = _check_xyz_height(xyz, height)
+    p, h = points_and_heights(xyz, height)
     for name, v in (("voxel", voxel), ("max_gap", max_gap)):
         if not (np.isfinite(v) and v > 0):
             raise ValueError(f"{name} must be a positive length in metres, got {v}")
@@ -364,7 +344,7 @@ def segment_trees(
         params.update(n_cells=0, n_bridged=0)
         return Segmentation(tree_id, path_length, _report(p, h, kept, np.zeros(len(kept), bool), voxel,
                                                           report_height), params)
-    cells, inverse = _voxelise(p[kept], voxel)
+    cells, inverse = voxelise(p[kept], voxel)
     kd = cKDTree(cells)
     pairs = kd.query_pairs(1.8 * voxel, output_type="ndarray")
     w = np.linalg.norm(cells[pairs[:, 0]] - cells[pairs[:, 1]], axis=1)
@@ -427,7 +407,7 @@ def _report(p: FloatArray, h: FloatArray, kept: npt.NDArray[np.intp], unassigned
     idx = kept[unassigned] if len(kept) else kept
     if len(idx) == 0:
         return []
-    cells, inverse = _voxelise(p[idx], voxel)
+    cells, inverse = voxelise(p[idx], voxel)
     pairs = cKDTree(cells).query_pairs(1.8 * voxel, output_type="ndarray")
     g = sparse.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(cells),) * 2)
     _, comp = csgraph.connected_components(g, directed=False)

@@ -23,6 +23,8 @@ import pandas as pd
 
 __all__ = ["SOURCES", "NODE_COLUMNS", "Skeleton", "build_skeleton"]
 
+FloatArray = npt.NDArray[np.float64]
+
 #: Where a node's radius came from.
 SOURCES = ("measured", "gap_filled", "inferred")
 
@@ -106,12 +108,6 @@ class Skeleton:
         return float(np.sum(np.pi * h * (r0 * r0 + r0 * r1 + r1 * r1) / 3.0))
 
 
-def _empty_nodes() -> pd.DataFrame:
-    return pd.DataFrame({c: pd.Series(dtype=t) for c, t in zip(
-        NODE_COLUMNS, ["int64", "int64", "int64", "int64", "float64", "float64", "float64", "float64", "float64",
-                       "object", "int64"])})
-
-
 def _source(row: Any) -> str:
     if not bool(row["closed"]):
         return "inferred"
@@ -135,8 +131,6 @@ def _fill_radii(s: FloatArray, r: FloatArray) -> FloatArray:
         return r
     return np.interp(s, s[known], r[known])
 
-
-FloatArray = npt.NDArray[np.float64]
 
 
 def build_skeleton(tree: Any, sections: pd.DataFrame, branches: pd.DataFrame | None = None, *,

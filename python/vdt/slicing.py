@@ -16,6 +16,8 @@ import numpy as np
 import numpy.typing as npt
 from numpy.polynomial import Polynomial
 
+from .pointcloud import points_and_heights
+
 __all__ = ["StemAxis", "Slice", "BranchSeed", "stem_axis", "cut_slices", "components", "stem_component", "centre_radius",
            "track",
            "branch_seeds"]
@@ -25,22 +27,6 @@ FloatArray = npt.NDArray[np.float64]
 #: Height step (m) of the table that maps arc length to height: the axis is
 #: smooth, so linear interpolation on 5 mm is far below a millimetre off.
 _TABLE_STEP = 0.005
-
-
-def _xyz_height(xyz: npt.ArrayLike, height: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
-    p = np.asarray(xyz, dtype=float)
-    h = np.asarray(height, dtype=float)
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise ValueError(f"xyz must have shape (n, 3), got {p.shape}")
-    if h.ndim != 1:
-        raise ValueError(f"height must have shape (n,), got {h.shape}")
-    if len(h) != len(p):
-        raise ValueError(f"xyz has {len(p)} points but height has {len(h)} values")
-    if len(p) == 0:
-        raise ValueError("no points given")
-    if not (np.isfinite(p).all() and np.isfinite(h).all()):
-        raise ValueError("xyz and height must be finite (no NaN or inf)")
-    return p, h
 
 
 def _positive(**values: float) -> None:
@@ -181,7 +167,7 @@ def stem_axis(
         ValueError: Empty, non-finite or mismatched inputs, bad settings, or
             fewer than two levels with ``min_points`` points.
     """
-    p, h = _xyz_height(xyz, height)
+    p, h = points_and_heights(xyz, height)
     _positive(step=step, band=band)
     if degree < 1:
         raise ValueError(f"degree must be at least 1, got {degree}")
@@ -311,7 +297,7 @@ def cut_slices(
     Returns:
         The slices in increasing ``s``, empty ones included (``k = 0``).
     """
-    p, _ = _xyz_height(xyz, height)
+    p, _ = points_and_heights(xyz, height)
     _positive(step=step, thickness=thickness)
     if not np.isfinite(start) or start < 0:
         raise ValueError(f"start must be a non-negative arc length (m), got {start}")

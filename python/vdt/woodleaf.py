@@ -50,7 +50,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _core
-from .pointcloud import PointCloud
+from .pointcloud import PointCloud, voxelise
 
 __all__ = ["WoodLeaf", "separate_wood", "geometric_features", "WEIGHTS", "FEATURES"]
 
@@ -129,18 +129,6 @@ def _as_xyz(cloud_or_xyz: PointCloud | npt.ArrayLike) -> npt.NDArray[np.float64]
     return np.ascontiguousarray(xyz)
 
 
-def _voxelise(xyz: npt.NDArray[np.float64], size: float) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
-    """Centroids of the occupied voxels and each point's voxel index."""
-    cell = np.floor((xyz - xyz.min(axis=0)) / size).astype(np.int64)
-    # one integer key per cell; sorted unique keeps the result deterministic
-    dims = cell.max(axis=0) + 1
-    key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
-    _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
-    inverse = inverse.ravel()
-    centroid = np.stack([np.bincount(inverse, xyz[:, j], len(counts)) for j in range(3)], axis=1) / counts[:, None]
-    return centroid, inverse
-
-
 def _eigen_features(support: npt.NDArray[np.float64], radius: float,
                     k: int = _K_CAP, threads: int = 0) -> dict[str, npt.NDArray[np.float64]]:
     """Covariance eigen-features of every support point's ``k`` nearest
@@ -164,7 +152,7 @@ def geometric_features(
     if not (np.isfinite(radius) and radius > 0):
         raise ValueError(f"radius must be a positive length in metres, got {radius}")
     xyz = _as_xyz(cloud_or_xyz)
-    support, inverse = _voxelise(xyz, radius / 4)
+    support, inverse = voxelise(xyz, radius / 4)
     f = _eigen_features(support, radius)
     f2 = _eigen_features(support, 2 * radius)
     f.update({f"{name}_2": v for name, v in f2.items()})
@@ -258,7 +246,7 @@ def separate_wood(
     if not (np.isfinite(radius) and radius > 0):
         raise ValueError(f"radius must be a positive length in metres, got {radius}")
 
-    support, inverse = _voxelise(xyz, radius / 4)
+    support, inverse = voxelise(xyz, radius / 4)
     t1 = time.perf_counter()
     if k is None:
         fs = _eigen_features(support, radius, threads=nthreads)
