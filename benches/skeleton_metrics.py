@@ -8,27 +8,35 @@ true one) is compared with its truth:
 - height (target within 0.2 m), crown widths N-S and E-W (within 0.3 m),
   stem tilt (within 1 degree): the share of trees within the target and the
   mean absolute error;
-- first-order branches: the share of true branches found (a traced branch
-  whose origin on the stem lies within 35 cm of the true branch base
-  section), of those the share with length within 20 % and included angle
-  within 5 degrees (targets 80 %, and the two tolerances);
+- first-order branches: the share of true branches found (traced branches
+  and true ones are paired one to one with the least total distance
+  between a traced branch's origin and the true base section, and a pair
+  within 35 cm counts), of those the share with length within 20 % and
+  included angle within 5 degrees (targets 80 %, and the two tolerances);
+  the share of traced branches that are true ones, and the mean error of
+  the number of branches per tree (Table 2's count);
 - stem volume: the skeleton's frusta against the true sections (area x 0.5 m).
 
 Prints a table and writes ``benches/out/skeleton_metrics.md``. About 6
 minutes on 2 cores::
 
-    python benches/skeleton_metrics.py
+    python benches/skeleton_metrics.py              # all three
+    python benches/skeleton_metrics.py rubber-10y   # one
 """
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 
 ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "benches" / "out"
+#: Largest distance (m) between a traced branch's origin and the true base section it is paired with.
+MATCH = 0.35
 
 
 def main() -> None:
@@ -37,10 +45,12 @@ def main() -> None:
 
     head = ("| plot | trees found | height within 0.2 m (MAE) | N-S width within 0.3 m (MAE) | "
             "E-W width within 0.3 m (MAE) | tilt within 1 deg (MAE) | branches found | length within 20 % | "
-            "angle within 5 deg | stem volume / truth | time (s) |")
-    rows = [head, "|" + " --- |" * 11]
+            "angle within 5 deg | traced that are true | branch count error | stem volume / truth | time (s) |")
+    rows = [head, "|" + " --- |" * 13]
     print(head, flush=True)
-    for preset, seed in (("rubber-5y", 0), ("rubber-10y", 1), ("rubber-20y", 2)):
+    plots = (("rubber-5y", 0), ("rubber-10y", 1), ("rubber-20y", 2))
+    only = sys.argv[1:]  # e.g. ``rubber-10y``: just that plot
+    for preset, seed in [p for p in plots if not only or p[0] in only]:
         scan = plot(preset, seed=seed).scan(seed=seed)
         t0 = time.perf_counter()
         res = vdt.measure_plot(scan, progress=False, branch_step=0.25)
@@ -50,7 +60,8 @@ def main() -> None:
         err: dict[str, list[float]] = {k: [] for k in ("height", "crown_width_ns", "crown_width_ew", "tilt")}
         vol = []
         found = 0
-        n_true_b = n_found_b = n_len = n_ang = 0
+        n_true_b = n_found_b = n_len = n_ang = n_ours_b = 0
+        n_count_err: list[int] = []
         for _, tr in truth.iterrows():
             d = np.hypot(t["x"] - tr["x"], t["y"] - tr["y"])
             if not len(d) or d.min() > 0.3:
@@ -61,21 +72,22 @@ def main() -> None:
                 err[k].append(abs(float(got[k]) - float(tr[k])))
             ts = sec[(sec.tree_id == tr["tree_id"]) & (sec.kind == "stem")]
             vol.append(float(got["stem_volume"]) / float((ts["area"] * 0.5).sum()))
-            tb = sec[(sec.tree_id == tr["tree_id"]) & (sec.kind == "branch_base")]
-            fb = res.branches[res.branches.tree_id == got["tree_id"]]
-            used: set[int] = set()
+            tb = sec[(sec.tree_id == tr["tree_id"]) & (sec.kind == "branch_base")].reset_index(drop=True)
+            fb = res.branches[res.branches.tree_id == got["tree_id"]].reset_index(drop=True)
             n_true_b += len(tb)
-            for _, b in tb.iterrows():
-                if not len(fb):
-                    break
-                dd = np.sqrt((fb.x - b.x) ** 2 + (fb.y - b.y) ** 2 + (fb.z - b.z) ** 2)
-                j = int(dd.idxmin())
-                if dd[j] > 0.35 or j in used:
+            n_ours_b += len(fb)
+            n_count_err.append(abs(len(fb) - len(tb)))
+            if not len(fb) or not len(tb):
+                continue
+            # one traced branch per true one: the pairing with the least total distance
+            dist = np.linalg.norm(tb[["x", "y", "z"]].to_numpy()[:, None] - fb[["x", "y", "z"]].to_numpy()[None], axis=2)
+            ti, fi = linear_sum_assignment(np.where(dist <= MATCH, dist, 1e6))
+            for i, j in zip(ti, fi):
+                if dist[i, j] > MATCH:
                     continue
-                used.add(j)
                 n_found_b += 1
-                n_len += abs(fb.loc[j, "length"] / b["length"] - 1) <= 0.2
-                n_ang += abs(fb.loc[j, "included_angle"] - b["included_angle"]) <= 5.0
+                n_len += abs(fb.loc[j, "length"] / tb.loc[i, "length"] - 1) <= 0.2
+                n_ang += abs(fb.loc[j, "included_angle"] - tb.loc[i, "included_angle"]) <= 5.0
 
         def cell(k: str, tol: float) -> str:
             e = np.array(err[k])
@@ -85,7 +97,8 @@ def main() -> None:
         rows.append(f"| {preset} seed {seed} | {found}/{len(truth)} | {cell('height', 0.2)} | "
                     f"{cell('crown_width_ns', 0.3)} | {cell('crown_width_ew', 0.3)} | {cell('tilt', 1.0)} | "
                     f"{n_found_b}/{n_true_b} ({pct(n_found_b, n_true_b)}) | {pct(n_len, n_found_b)} | "
-                    f"{pct(n_ang, n_found_b)} | {np.median(vol):.2f} (median) | {dt:.0f} |")
+                    f"{pct(n_ang, n_found_b)} | {pct(n_found_b, n_ours_b)} | {np.mean(n_count_err):.1f} (mean) | "
+                    f"{np.median(vol):.2f} (median) | {dt:.0f} |")
         print(rows[-1], flush=True)
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / "skeleton_metrics.md").write_text(f"# Skeletons and Table 2 metrics ({time.strftime('%Y-%m-%d')})\n\n"

@@ -277,3 +277,47 @@ def test_branch_seeds_find_each_branch_where_it_leaves_the_stem() -> None:
         assert _angle_deg(seed.direction, d) < 5.0
         assert np.linalg.norm(seed.origin - origin) < 0.08
         assert seed.radius < 0.05
+
+
+def test_branch_seeds_leave_out_what_does_not_grow_from_the_stem() -> None:
+    """A neighbour's branch passing the stem sideways and a cluster hanging
+    downwards are no branches of this stem; the one growing out of it is."""
+    from vdt.slicing import branch_seeds
+
+    rng = np.random.default_rng(2)
+    stem = _tube([0.0, 0.0, 0.0], [0, 0, 1], 0.12, 8.0, 80000, rng)
+    out = np.array([math.sin(math.radians(45)), 0.0, math.cos(math.radians(45))])
+    grows = _tube([0.0, 0.0, 4.0], out, 0.035, 2.0, 12000, rng)
+    # tangential: runs along y, 0.3 m east of the axis, never meeting the stem
+    passes = _tube([0.3, -1.0, 5.0], [0, 1, 0.2], 0.03, 2.0, 12000, rng)
+    # hangs: from the stem surface downwards and outwards, 150 deg from vertical
+    down = np.array([0.0, -math.sin(math.radians(30)), -math.cos(math.radians(30))])
+    hangs = _tube([0.0, 0.0, 6.5], down, 0.03, 1.0, 6000, rng)
+    pts = np.vstack([stem, grows, passes, hangs])
+    pts = pts[(np.hypot(pts[:, 0], pts[:, 1]) > 0.11) | (pts[:, 2] < 3.5)]
+    centres = np.c_[np.zeros(17), np.zeros(17), np.arange(0.0, 8.5, 0.5)]
+    seeds = branch_seeds(pts, centres, np.full(17, 0.12), z_min=3.0)
+    assert len(seeds) == 1
+    assert _angle_deg(seeds[0].direction, out) < 5.0
+    # with the tests off, the other two are found as well
+    loose = branch_seeds(pts, centres, np.full(17, 0.12), z_min=3.0, max_offset=10.0, max_zenith=180.0)
+    assert len(loose) == 3
+
+
+def test_extent_along_reaches_the_end_of_a_thin_line_and_stops_at_a_gap() -> None:
+    from vdt.slicing import extent_along
+
+    rng = np.random.default_rng(3)
+    d = np.array([1.0, 1.0, 0.5]) / 1.5
+    s = np.r_[rng.uniform(0.0, 1.23, 300), rng.uniform(1.7, 2.0, 50)]  # a 47 cm gap, then more
+    pts = np.outer(s, d) + rng.normal(0.0, 0.01, (len(s), 3))
+    got = extent_along(pts, [0.0, 0.0, 0.0], d, radius=0.05, step=0.05, max_gap=0.2)
+    assert abs(got - 1.25) <= 0.05
+    # a longer gap allowed: reaches the far piece's end
+    assert abs(extent_along(pts, [0.0, 0.0, 0.0], d, radius=0.05, step=0.05, max_gap=0.6) - 2.0) <= 0.06
+    # nothing ahead (beyond the search radius behind the line's start)
+    assert extent_along(pts, -0.2 * d, -d, radius=0.05, step=0.05) == 0.0
+    with pytest.raises(ValueError, match="direction"):
+        extent_along(pts, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="radius"):
+        extent_along(pts, [0.0, 0.0, 0.0], d, radius=-1.0)

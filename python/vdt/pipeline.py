@@ -35,6 +35,7 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
+from scipy.spatial import cKDTree
 
 from . import slicing
 from .export import atomic_path, write_csv
@@ -600,8 +601,6 @@ def _reattach(points: FloatArray, xyz: FloatArray, tree_id: npt.NDArray[np.int32
     ``reach`` (m), if the point is ``min_height`` above the terrain; else 0.
     Points given a tree then reach further ones, for ``rounds`` rounds: a
     sparse twig tip is a chain of isolated points, not one."""
-    from scipy.spatial import cKDTree
-
     out = np.zeros(len(points), np.int32)
     on_tree = np.flatnonzero(tree_id > 0)
     if not len(points) or not len(on_tree):
@@ -648,6 +647,7 @@ def _trace_branches(p: FloatArray, wood: npt.NDArray[np.intp], stem_nodes: list[
     order = np.argsort(centres[:, 2])
     centres, radii = centres[order], radii[order]
     everything = np.arange(len(p))
+    kd = cKDTree(p)
     taken: list[FloatArray] = []
     for seed in slicing.branch_seeds(p[wood], centres, radii, z_min=z_min - 0.3):
         # the first cut goes through the seed itself: the branch's base.
@@ -676,8 +676,13 @@ def _trace_branches(p: FloatArray, wood: npt.NDArray[np.intp], stem_nodes: list[
         t = centres[k] - centres[k - 1]
         t = t / np.linalg.norm(t) if np.linalg.norm(t) > 0 else np.array([0.0, 0.0, 1.0])
         angle = float(np.degrees(np.arccos(np.clip(abs(float(t @ seed.direction)), -1.0, 1.0))))
+        # the branch goes on past the last ring the tracker found: its thin
+        # end, in leaves, is a line of points rather than a ring
+        ends = [sl.centre + c[0] * sl.u + c[1] * sl.v
+                for sl, piece in tracked[-3:] for c in [slicing.centre_radius(sl.xy[piece])[0]]]
+        beyond = slicing.extent_along(kd, ends[-1], ends[-1] - ends[0]) if np.linalg.norm(ends[-1] - ends[0]) > 0 else 0.0
         branches.append({"tree_id": tree_id, "branch_id": bid, "origin": seed.origin, "direction": seed.direction,
-                         "included_angle": angle, "length": float(tracked[-1][0].s + 0.5 * step),
+                         "included_angle": angle, "length": float(tracked[-1][0].s + max(beyond, 0.5 * step)),
                          "n_sections": len(tracked)})
 
 
