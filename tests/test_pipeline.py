@@ -228,7 +228,7 @@ def test_branches_traced_on_request():
     assert br["z"].to_numpy() == pytest.approx(true, abs=0.1)
     assert br["included_angle"].to_numpy() == pytest.approx([45.0, 45.0], abs=5.0)
     assert br["base_diameter"].to_numpy() == pytest.approx([0.07, 0.07], abs=0.01)
-    assert br["length"].to_numpy() == pytest.approx([2.0, 2.0], rel=0.2)
+    assert br["length"].to_numpy() == pytest.approx([2.0, 2.0], rel=0.05)
     sec = res.sections
     assert set(sec[sec.kind == "branch"]["branch_id"]) == {1, 2}
     assert (sec[sec.kind == "stem"]["branch_id"] == 0).all()

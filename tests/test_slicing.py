@@ -321,3 +321,12 @@ def test_extent_along_reaches_the_end_of_a_thin_line_and_stops_at_a_gap() -> Non
         extent_along(pts, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
     with pytest.raises(ValueError, match="radius"):
         extent_along(pts, [0.0, 0.0, 0.0], d, radius=-1.0)
+
+
+def test_slicing_docstring_examples_run() -> None:
+    import doctest
+
+    import vdt.slicing
+
+    failed, tried = doctest.testmod(vdt.slicing, raise_on_error=False, verbose=False)
+    assert tried >= 1 and failed == 0

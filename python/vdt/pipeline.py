@@ -636,6 +636,14 @@ def _tree_row(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: Fl
     }
 
 
+def _direction(points: FloatArray) -> FloatArray:
+    """Unit principal direction of ``points`` (m), pointing up; vertical for fewer than two."""
+    if len(points) < 2:
+        return np.array([0.0, 0.0, 1.0])
+    _, _, vt = np.linalg.svd(points - points.mean(axis=0), full_matrices=False)
+    return vt[0] if vt[0, 2] >= 0 else -vt[0]
+
+
 def _trace_branches(p: FloatArray, wood: npt.NDArray[np.intp], stem_nodes: list[tuple[FloatArray, float]],
                     z_min: float, step: float, thickness: float, add: Any, branches: list[dict[str, Any]],
                     tree_id: int, base_z: float) -> None:
@@ -670,11 +678,12 @@ def _trace_branches(p: FloatArray, wood: npt.NDArray[np.intp], stem_nodes: list[
         for tsl, piece in tracked:
             add(tsl, everything, piece, float(tsl.centre[2] - base_z), thickness, branch_id=bid)
         # the included angle: between the stem's direction where the branch
-        # leaves and the branch's direction there (the seed cluster's axis:
-        # the chord to pieces further out bends with the leaves round them)
-        k = int(np.clip(np.searchsorted(centres[:, 2], seed.origin[2]), 1, len(centres) - 1))
-        t = centres[k] - centres[k - 1]
-        t = t / np.linalg.norm(t) if np.linalg.norm(t) > 0 else np.array([0.0, 0.0, 1.0])
+        # leaves (from its centres within 0.75 m, or the nearest two: two
+        # neighbouring centres alone tilt it by their jitter) and the
+        # branch's direction there (the seed cluster's axis: the chord to
+        # pieces further out bends with the leaves round them)
+        dz = np.abs(centres[:, 2] - seed.origin[2])
+        t = _direction(centres[(dz <= 0.75) | (dz <= np.sort(dz)[1])])
         angle = float(np.degrees(np.arccos(np.clip(abs(float(t @ seed.direction)), -1.0, 1.0))))
         # the branch goes on past the last ring the tracker found: its thin
         # end, in leaves, is a line of points rather than a ring
@@ -682,7 +691,7 @@ def _trace_branches(p: FloatArray, wood: npt.NDArray[np.intp], stem_nodes: list[
                 for sl, piece in tracked[-3:] for c in [slicing.centre_radius(sl.xy[piece])[0]]]
         beyond = slicing.extent_along(kd, ends[-1], ends[-1] - ends[0]) if np.linalg.norm(ends[-1] - ends[0]) > 0 else 0.0
         branches.append({"tree_id": tree_id, "branch_id": bid, "origin": seed.origin, "direction": seed.direction,
-                         "included_angle": angle, "length": float(tracked[-1][0].s + max(beyond, 0.5 * step)),
+                         "included_angle": angle, "length": float(tracked[-1][0].s + max(beyond, 0.5 * thickness)),
                          "n_sections": len(tracked)})
 
 

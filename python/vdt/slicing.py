@@ -556,10 +556,10 @@ def extent_along(
     :func:`track` loses a branch where it thins to a centimetre or two and
     leaves close round it, well before its tip: a slice there has too few
     points for a ring. The points go on, though. From ``start`` (the last
-    tracked centre) this walks along ``direction`` in ``step`` metres and
-    returns the distance (m) of the last step with a point within
-    ``radius`` of the ray, stopping at the first gap longer than ``max_gap``
-    or at ``max_length``. On the simulated 10-year rubber plot adding it to
+    tracked centre) this walks along ``direction`` in ``step`` metres,
+    looking for points within ``radius`` of the ray, and returns how far
+    along the ray the farthest of them lies (m), stopping at the first gap
+    longer than ``max_gap`` or at ``max_length``. On the simulated 10-year rubber plot adding it to
     the tracked length takes the median branch length from 0.81 to 0.95 of
     the truth.
 
@@ -577,8 +577,8 @@ def extent_along(
         >>> import numpy as np
         >>> x = np.r_[np.arange(0.0, 0.95, 0.02), 1.5]  # a twig, and a leaf 0.5 m on
         >>> line = np.c_[x, np.zeros_like(x), np.zeros_like(x)]
-        >>> round(extent_along(line, [0, 0, 0], [1, 0, 0], radius=0.03), 2)
-        0.9
+        >>> round(extent_along(line, [0, 0, 0], [1, 0, 0], radius=0.03, step=0.05), 2)
+        0.94
     """
     from scipy.spatial import cKDTree
 
@@ -593,10 +593,13 @@ def extent_along(
     reached = 0.0
     for k in range(1, int(round(max_length / step)) + 1):
         d = k * step
-        if d - reached > max_gap + 1e-9:
+        if d - reached > max_gap + radius + 1e-9:
             break
-        if tree.query_ball_point(c + d * t, radius, return_length=True) > 0:
-            reached = d
+        hit = tree.query_ball_point(c + d * t, radius)
+        if hit:
+            # the farthest point found, not the probe: a probe a radius
+            # past the tip still touches it
+            reached = max(reached, min(float(np.max((tree.data[hit] - c) @ t)), max_length))
     return reached
 
 
@@ -627,7 +630,7 @@ def branch_seeds(
     stem_radii: npt.ArrayLike,
     *,
     z_min: float,
-    shell: tuple[float, float] = (0.05, 0.3),
+    shell: tuple[float, float] = (0.08, 0.4),
     eps: float = 0.05,
     min_points: int = 15,
     max_offset: float = 0.15,
