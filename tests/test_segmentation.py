@@ -116,3 +116,36 @@ def test_a_stem_split_by_sparse_scanning_is_one_stem():
     assert len(found.stems) == 1
     s = found.stems[0]
     assert s.diameter == pytest.approx(0.4, abs=0.01) and s.n_points == ((z >= 1.0) & (z <= 1.6)).sum()
+
+
+def test_paths_that_keep_to_wood_give_a_long_branch_to_its_own_tree():
+    """Tree A's long branch runs over tree B, through B's leaves, and on.
+    By plain distance its far end is nearer B's stem (up B, across the
+    leaves); along wood it is A's."""
+    rng = np.random.default_rng(4)
+    a_stem = cylinder(0.0, 0.0, 0.1, 0.0, 3.6, 20000, rng)
+    b_stem = cylinder(2.0, 0.0, 0.1, 0.0, 2.5, 15000, rng)
+    x = rng.uniform(0.1, 4.0, 12000)
+    t = rng.uniform(0, 2 * np.pi, len(x))
+    branch = np.c_[x, 0.03 * np.cos(t), 3.5 + 0.03 * np.sin(t)]  # A's, at 3.5 m, 4 m long
+    d = rng.normal(size=(30000, 3))
+    leaves = np.array([2.0, 0.0, 2.95]) + 0.6 * d / np.linalg.norm(d, axis=1)[:, None] * rng.uniform(0, 1, (30000, 1)) ** (1 / 3)
+    pts = np.vstack([a_stem, b_stem, branch, leaves])
+    truth = np.r_[np.full(len(a_stem), 1), np.full(len(b_stem), 2), np.full(len(branch), 1), np.full(len(leaves), 2)]
+    wood = np.r_[np.ones(len(a_stem) + len(b_stem) + len(branch), bool), np.zeros(len(leaves), bool)]
+    found = detect_stems(pts, pts[:, 2])
+    assert len(found.stems) == 2
+    a_id = min(found.stems, key=lambda s: s.x).tree_id
+    far = (truth == 1) & (pts[:, 0] > 2.8)
+    plain = segment_trees(pts, pts[:, 2], found)
+    along_wood = segment_trees(pts, pts[:, 2], found, wood=wood, leaf_cost=5.0)
+    assert (plain.tree_id[far] == a_id).mean() < 0.05  # what plain distance gets wrong
+    assert (along_wood.tree_id[far] == a_id).mean() > 0.95
+    b_id = max(found.stems, key=lambda s: s.x).tree_id
+    # B keeps its leaves but for the top of them, against A's branch, which may go either way
+    assert (along_wood.tree_id[truth == 2] == b_id).mean() > 0.85
+    assert along_wood.params["leaf_cost"] == 5.0 and plain.params["leaf_cost"] is None
+    with pytest.raises(ValueError, match="leaf_cost"):
+        segment_trees(pts, pts[:, 2], found, wood=wood, leaf_cost=0.5)
+    with pytest.raises(ValueError, match="wood must be a mask"):
+        segment_trees(pts, pts[:, 2], found, wood=wood[:10])

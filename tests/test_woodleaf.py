@@ -201,3 +201,18 @@ def test_core_rejects_bad_arrays() -> None:
         _core.eigen_features(bad, radius=0.1, k=8)
     with pytest.raises(ValueError, match="labels"):
         _core.majority_vote(good, np.ones(5, bool), radius=0.1, k=8, rounds=1)
+
+
+def test_a_lower_threshold_finds_more_branch_wood(scene_and_result) -> None:
+    """``WoodLeaf.at``: the same cleanup at another threshold, no new features."""
+    _, pc, r = scene_and_result
+    cls = pc["classification"]
+    assert np.array_equal(r.at(0.5), r.wood)
+    low = r.at(0.15)
+    branch_low, branch_default = low[cls == BRANCH].mean(), r.wood[cls == BRANCH].mean()
+    print(f"\nbranch recall at 0.15: {branch_low:.3f}, at 0.5: {branch_default:.3f}")
+    assert branch_low > branch_default + 0.1
+    assert low.sum() >= r.wood.sum()
+    assert np.array_equal(r.at(0.15, threads=1), low)
+    with pytest.raises(ValueError, match="threshold"):
+        r.at(1.5)

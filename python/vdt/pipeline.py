@@ -50,6 +50,11 @@ __all__ = ["PlotResult", "measure_plot", "WOOD_LEAF_CODES"]
 
 FloatArray = npt.NDArray[np.float64]
 
+#: Wood score threshold of the segmentation's wood mask (:meth:`vdt.woodleaf.WoodLeaf.at`):
+#: low, so that thin branches count as wood (on simulated rubber plots it
+#: finds 8 in 10 branch points, against 5 in 10 at the labels' 0.5).
+PATH_WOOD_THRESHOLD = 0.15
+
 #: Values of the per-point ``wood_leaf`` label.
 WOOD_LEAF_CODES = {"not_tree": 0, "leaf": 1, "wood": 2}
 
@@ -310,6 +315,7 @@ def measure_plot(
     band: tuple[float, float] = (1.0, 1.6),
     voxel: float = 0.08,
     max_gap: float = 0.5,
+    leaf_cost: float = 5.0,
     use_existing_ground: bool | Literal["auto"] = "auto",
     method: Literal["walk", "limit"] = "walk",
     noise: Literal["compensate", "denoise", "off"] = "compensate",
@@ -324,8 +330,8 @@ def measure_plot(
     """Measures every tree of a plot scan.
 
     Stages: noise removal, ground (PMF or the file's class 2), DTM and
-    heights; stems found in ``band`` and every point given to a tree by
-    shortest paths; wood and leaf separation; per tree, the stem axis,
+    heights; wood and leaf separation; stems found in ``band`` and every
+    point given to a tree by shortest paths that keep to wood; per tree, the stem axis,
     slices every ``step`` metres from 0.5 m up into the crown plus the DBH
     slice, cut perpendicular to the axis and split by DBSCAN into the stem
     and branch cuts; every component gap-filled where incomplete and
@@ -345,6 +351,9 @@ def measure_plot(
         voxel: Graph cell (m) of the tree segmentation.
         max_gap: Widest occlusion gap (m) a crown part cut off from every
             stem is carried across to the nearest tree.
+        leaf_cost: How much dearer a metre of path through leaves is than
+            one along wood when points are given to trees
+            (:func:`vdt.segmentation.segment_trees`; 1 for plain distance).
         use_existing_ground: Use the file's ground class (see :func:`vdt.ground.ground_stage`).
         method, noise, fill_gaps: The tape's (:func:`vdt.measure_slices`).
         wood_radius: Neighbourhood (m) of the wood/leaf features.
@@ -382,7 +391,7 @@ def measure_plot(
     show = sys.stderr.isatty() if progress is None else bool(progress)
     params: dict[str, Any] = dict(step=step, thickness=thickness, max_thickness=max_thickness, dbh_height=dbh_height, band=tuple(band),
                                   min_tree_height=min_tree_height, branch_step=branch_step,
-                                  voxel=voxel, max_gap=max_gap, use_existing_ground=use_existing_ground, method=method,
+                                  voxel=voxel, max_gap=max_gap, leaf_cost=leaf_cost, use_existing_ground=use_existing_ground, method=method,
                                   noise=noise, fill_gaps=fill_gaps, wood_radius=wood_radius, jobs=jobs, seed=seed)
     timings: dict[str, float] = {}
     stages = tqdm(total=6, desc="vdt", unit="stage", disable=not show, leave=False)
@@ -428,23 +437,31 @@ def measure_plot(
     params["ground"] = {**g.params, "denoise": True, "noise_filter": {"k": 8, "std_ratio": 3.0}}
     t = stage("ground", t)
 
+    # wood and leaf before the trees: the segmentation's paths keep to wood
+    above = np.flatnonzero(~g.ground)
+    wood = np.zeros(len(xyz), bool)
+    path_wood = np.zeros(len(xyz), bool)
+    if len(above):
+        wl = separate_wood(xyz[above], radius=wood_radius, threads=jobs)
+        wood[above] = wl.wood
+        path_wood[above] = wl.at(PATH_WOOD_THRESHOLD, threads=jobs)
+        params["woodleaf"] = {k: v for k, v in wl.params.items() if k != "timings"}
+        params["woodleaf"]["path_threshold"] = PATH_WOOD_THRESHOLD
+        del wl
+    t = stage("woodleaf", t)
+
     det = detect_stems(xyz, height, band=band, seed=seed)
-    seg = segment_trees(xyz, height, det, exclude=g.ground, voxel=voxel, max_gap=max_gap)
+    seg = segment_trees(xyz, height, det, exclude=g.ground, wood=path_wood, leaf_cost=leaf_cost, voxel=voxel,
+                        max_gap=max_gap)
+    del path_wood
     params["detection"], params["segmentation"] = det.params, seg.params
     stems, tree_of, short = _drop_short(det.stems, seg.tree_id, height, min_tree_height)
+    wood &= tree_of > 0
     # the outlier filter is there for the ground's sake; sparse twig tips and
     # crown tops it dropped still belong to the tree they touch
     dropped_tree = _reattach(dropped_xyz, xyz, tree_of, g.dtm, reach=2.0 * voxel)
     params["segmentation"]["n_reattached"] = int((dropped_tree > 0).sum())
     t = stage("segmentation", t)
-
-    tree_pts = np.flatnonzero(tree_of > 0)
-    wood = np.zeros(len(xyz), bool)
-    if len(tree_pts):
-        wl = separate_wood(xyz[tree_pts], radius=wood_radius, threads=jobs)
-        wood[tree_pts] = wl.wood
-        params["woodleaf"] = {k: v for k, v in wl.params.items() if k != "timings"}
-    t = stage("woodleaf", t)
 
     # --- per tree: axis, slices, components -----------------------------
     band_mid = 0.5 * (band[0] + band[1])

@@ -104,6 +104,32 @@ class WoodLeaf:
     support_features: dict[str, npt.NDArray[np.float64]] = field(repr=False)
     inverse: npt.NDArray[np.int64] = field(repr=False)
     params: dict[str, Any] = field(default_factory=dict)
+    support: npt.NDArray[np.float64] | None = field(default=None, repr=False)
+
+    def at(self, threshold: float, *, threads: int | None = None) -> npt.NDArray[np.bool_]:
+        """The wood mask at another score ``threshold``, with the same
+        majority-vote cleanup, without computing the features again.
+
+        A low threshold (0.15) finds most thin branches at the price of many
+        leaves: what :func:`vdt.segmentation.segment_trees` wants for its
+        paths, not what a stem fit wants. ``threads`` as for
+        :func:`separate_wood` (the answer does not depend on it).
+
+        Raises:
+            ValueError: a threshold outside [0, 1], or a result built without its support points.
+        """
+        if not 0.0 <= threshold <= 1.0:
+            raise ValueError(f"threshold must be in [0, 1], got {threshold}")
+        if self.support is None:
+            raise ValueError("this WoodLeaf keeps no support points: make it with separate_wood()")
+        n_support = len(self.support)
+        frac = np.bincount(self.inverse, self.score >= threshold, n_support) / np.bincount(self.inverse,
+                                                                                          minlength=n_support)
+        lab = frac >= 0.5
+        if self.params.get("smoothing"):
+            lab = _majority(lab, self.support, self.params["radius"], self.params["smoothing"],
+                            0 if threads is None else int(threads))
+        return lab[self.inverse]
 
     @property
     def features(self) -> dict[str, npt.NDArray[np.float64]]:
@@ -278,4 +304,5 @@ def separate_wood(
         "weights": dict(WEIGHTS), "intensity_weight": INTENSITY_WEIGHT if intensity is not None else None,
         "timings": {"voxels": t1 - t0, "features": t2 - t1, "score_and_cleanup": t3 - t2, "total": t3 - t0},
     }
-    return WoodLeaf(wood=wood, score=score, support_features=support_features, inverse=inverse, params=params)
+    return WoodLeaf(wood=wood, score=score, support_features=support_features, inverse=inverse, params=params,
+                    support=support)
