@@ -149,3 +149,25 @@ def test_paths_that_keep_to_wood_give_a_long_branch_to_its_own_tree():
         segment_trees(pts, pts[:, 2], found, wood=wood, leaf_cost=0.5)
     with pytest.raises(ValueError, match="wood must be a mask"):
         segment_trees(pts, pts[:, 2], found, wood=wood[:10])
+
+
+def test_cut_off_pieces_are_carried_across_gaps_in_a_chain():
+    """A crown top hidden behind a piece that is itself cut off: each gap
+    0.4 m (under max_gap), the top 0.8 m from anything a path reaches."""
+    rng = np.random.default_rng(5)
+    stem = cylinder(0.0, 0.0, 0.1, 0.0, 4.0, 20000, rng)
+    crown = blob([0.0, 0.0, 4.3], 0.15, 8000, rng)  # reached: touches the stem top
+    piece = np.c_[rng.uniform(-0.2, 0.2, (4000, 2)), rng.uniform(5.2, 5.6, 4000)]
+    top = np.c_[rng.uniform(-0.2, 0.2, (4000, 2)), rng.uniform(6.0, 6.4, 4000)]
+    # the crown's points stop near 4.8 m: 0.4 m to the piece, 0.4 m on to the top
+    crown = crown[crown[:, 2] < 4.8]
+    pts = np.vstack([stem, crown, piece, top])
+    found = detect_stems(pts, pts[:, 2])
+    assert len(found.stems) == 1
+    seg = segment_trees(pts, pts[:, 2], found, max_gap=0.5)
+    n = len(stem) + len(crown)
+    assert (seg.tree_id[n:] == found.stems[0].tree_id).all()
+    assert seg.params["n_bridged"] > 0
+    # with gaps wider than max_gap nothing is carried, and the rest is reported
+    tight = segment_trees(pts, pts[:, 2], found, max_gap=0.3)
+    assert (tight.tree_id[n:] == UNASSIGNED).all()

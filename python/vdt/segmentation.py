@@ -43,6 +43,10 @@ FloatArray = npt.NDArray[np.float64]
 #: ``tree_id`` of points that belong to no tree (ground, unreachable clutter).
 UNASSIGNED = 0
 
+#: Rounds of carrying cut-off clusters across gaps (:func:`segment_trees`):
+#: a cluster reached in one round can carry the next.
+MAX_BRIDGE_ROUNDS = 8
+
 
 @dataclass(frozen=True)
 class Stem:
@@ -312,7 +316,9 @@ def segment_trees(
     edge as long as their distance, and Dijkstra's algorithm from all stems'
     seed cells at once gives each cell to the stem with the shortest path to
     it. Cells that no path reaches (occlusion cuts a crown off) are given to
-    the nearest reached tree across a gap of at most ``max_gap``; the rest
+    the nearest reached tree across a gap of at most ``max_gap``, in up to
+    :data:`MAX_BRIDGE_ROUNDS` rounds so that a piece cut off from a piece
+    that was itself cut off follows it; the rest
     stay unassigned, and clusters of them taller than ``report_height`` are
     reported as possible undetected trees.
 
@@ -403,24 +409,30 @@ def segment_trees(
         cell_dist[reached] = dist[reached]
     n_bridged = 0
     # crowns cut off by occlusion: hop to the nearest reached cell, whole
-    # clusters at a time so a cluster is not split between trees
-    lost = cell_tree == UNASSIGNED
-    if lost.any() and (~lost).any():
+    # clusters at a time so a cluster is not split between trees; in rounds,
+    # as a hidden crown top is often cut off from a part that is itself cut off
+    for _ in range(MAX_BRIDGE_ROUNDS):
+        lost = cell_tree == UNASSIGNED
+        if not lost.any() or lost.all():
+            break
         sub = graph[lost][:, lost]
         ncomp, comp = csgraph.connected_components(sub, directed=False)
         lost_idx = np.flatnonzero(lost)
-        reached_kd = cKDTree(cells[~lost])
         reached_idx = np.flatnonzero(~lost)
-        d, j = reached_kd.query(cells[lost_idx], distance_upper_bound=max_gap)
+        d, j = cKDTree(cells[reached_idx]).query(cells[lost_idx], distance_upper_bound=max_gap)
         best = np.full(ncomp, np.inf)
         np.minimum.at(best, comp, d)
-        for c in np.flatnonzero(np.isfinite(best)):
-            members = lost_idx[comp == c]
-            k = int(np.argmin(np.where(comp == c, d, np.inf)))
-            target = reached_idx[j[k]]
-            cell_tree[members] = cell_tree[target]
-            cell_dist[members] = cell_dist[target] + d[k]
-            n_bridged += len(members)
+        if not np.isfinite(best).any():
+            break
+        # each cluster's cell nearest to a reached one: first in (cluster, distance) order
+        order = np.lexsort((d, comp))
+        first = order[np.r_[0, np.flatnonzero(np.diff(comp[order])) + 1]]
+        sel = np.isfinite(best)[comp]
+        k = first[comp[sel]]
+        target = reached_idx[j[k]]
+        cell_tree[lost_idx[sel]] = cell_tree[target]
+        cell_dist[lost_idx[sel]] = cell_dist[target] + d[k]
+        n_bridged += int(sel.sum())
     tree_id[kept] = cell_tree[inverse]
     path_length[kept] = cell_dist[inverse]
     params.update(n_cells=int(len(cells)), n_edges=int(len(pairs)), n_bridged=int(n_bridged))
