@@ -361,8 +361,10 @@ def measure_plot(
             are then found where they leave the stem above the crown base
             and followed outwards (:func:`vdt.slicing.branch_seeds`,
             :func:`vdt.slicing.track`); default None, stems only. Experimental:
-            on simulated plots about 70 % of the branches are found and their
-            lengths come out short (tracking loses them in the foliage).
+            on simulated rubber plots 6 to 9 in 10 branches are found (fewer
+            on older, taller trees), 3 in 4 traced branches are true ones,
+            and lengths and angles are within 20 % and 5 degrees for half to
+            two thirds of them (``benches/RESULTS.md``).
         min_tree_height: A detected stem whose tree does not reach this
             height (m) is a stump, post or shrub: it goes to ``rejected``
             (kind ``"short"``) and its points to no tree.
