@@ -52,7 +52,7 @@ FloatArray = npt.NDArray[np.float64]
 
 #: Wood score threshold of the segmentation's wood mask (:meth:`vdt.woodleaf.WoodLeaf.at`):
 #: low, so that thin branches count as wood (on simulated rubber plots it
-#: finds 8 in 10 branch points, against 5 in 10 at the labels' 0.5).
+#: finds 7 to 8 in 10 branch points, against 4 to 5 in 10 at the labels' 0.5).
 PATH_WOOD_THRESHOLD = 0.15
 
 #: Values of the per-point ``wood_leaf`` label.

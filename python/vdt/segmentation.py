@@ -329,8 +329,9 @@ def segment_trees(
     count), an edge costs its length only between two wood cells (30 % or
     more of their points wood) and ``leaf_cost`` times it otherwise. On the
     simulated 10-year rubber plot (2 m spacing) this halves the E-W crown
-    width error (0.78 to 0.30 m mean); with the truth's wood labels it does
-    better still, so the wood/leaf score is what limits it.
+    width error (0.76 to 0.38 m mean, ``benches/skeleton_metrics.py``);
+    with the truth's wood labels it does better still, so there the
+    wood/leaf score is what limits it.
 
     Args:
         xyz: Points ``(n, 3)`` (m).
