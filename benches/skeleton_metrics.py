@@ -10,8 +10,8 @@ true one) is compared with its truth:
   mean absolute error;
 - first-order branches: the share of true branches found (traced branches
   and true ones are paired one to one with the least total distance
-  between a traced branch's origin and the true base section, and a pair
-  within 35 cm counts), of those the share with length within 20 % and
+  between their origins, where each branch's axis meets the stem's, and a
+  pair within 35 cm counts), of those the share with length within 20 % and
   included angle within 5 degrees (targets 80 %, and the two tolerances);
   the share of traced branches that are true ones, and the mean error of
   the number of branches per tree (Table 2's count);
@@ -35,7 +35,7 @@ from scipy.optimize import linear_sum_assignment
 
 ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "benches" / "out"
-#: Largest distance (m) between a traced branch's origin and the true base section it is paired with.
+#: Largest distance (m) between a traced branch's origin and the true one it is paired with.
 MATCH = 0.35
 
 
@@ -79,8 +79,12 @@ def main() -> None:
             n_count_err.append(abs(len(fb) - len(tb)))
             if not len(fb) or not len(tb):
                 continue
-            # one traced branch per true one: the pairing with the least total distance
-            dist = np.linalg.norm(tb[["x", "y", "z"]].to_numpy()[:, None] - fb[["x", "y", "z"]].to_numpy()[None], axis=2)
+            # one traced branch per true one: the pairing with the least total
+            # distance between origins, where the branch's axis meets the
+            # stem's (a traced branch's x, y, z; the truth's base section
+            # centre less its arc length s along the tangent)
+            true_origin = tb[["x", "y", "z"]].to_numpy() - tb[["s"]].to_numpy() * tb[["tx", "ty", "tz"]].to_numpy()
+            dist = np.linalg.norm(true_origin[:, None] - fb[["x", "y", "z"]].to_numpy()[None], axis=2)
             ti, fi = linear_sum_assignment(np.where(dist <= MATCH, dist, 1e6))
             for i, j in zip(ti, fi):
                 if dist[i, j] > MATCH:

@@ -363,8 +363,8 @@ def measure_plot(
             :func:`vdt.slicing.track`); default None, stems only. Experimental:
             on simulated rubber plots 6 to 9 in 10 branches are found (fewer
             on older, taller trees), 3 in 4 traced branches are true ones,
-            and lengths and angles are within 20 % and 5 degrees for half to
-            two thirds of them (``benches/RESULTS.md``).
+            and lengths and angles are within 20 % and 5 degrees for a third
+            to two thirds of them (``benches/RESULTS.md``).
         min_tree_height: A detected stem whose tree does not reach this
             height (m) is a stump, post or shrub: it goes to ``rejected``
             (kind ``"short"``) and its points to no tree.
