@@ -72,32 +72,34 @@ class Skeleton:
         start_z``, ``axis_x, axis_y, axis_z`` (unit), ``length``, ``radius``
         (mean of the two end radii, m), ``radius_start``, ``radius_end``,
         ``source`` (the less certain of the two ends)."""
-        n = self.nodes.set_index("node_id")
-        rows = []
-        cyl_of_node: dict[int, int] = {}
+        nodes = self.nodes
+        node_ids = nodes["node_id"].to_numpy(np.int64)
+        parent = nodes["parent"].to_numpy(np.int64)
+        position = pd.Series(np.arange(len(nodes)), index=node_ids)
+        has = parent >= 0
+        child = np.flatnonzero(has)
+        par = position.reindex(parent[has]).to_numpy()
+        xyz = nodes[["x", "y", "z"]].to_numpy(float)
+        radius = nodes["radius"].to_numpy(float)
+        start, d = xyz[par], xyz[child] - xyz[par]
+        length = np.linalg.norm(d, axis=1)
+        axis = np.where(length[:, None] > 0, d / np.where(length > 0, length, 1.0)[:, None], [0.0, 0.0, 1.0])
+        # a cylinder's id is its rank among the nodes with a parent, in node
+        # order; its parent cylinder is the parent node's, if made before it
+        cid = np.full(len(nodes), -1, np.int64)
+        cid[child] = np.arange(len(child))
+        parent_cyl = np.where(par < child, cid[par], -1)
         rank = {s: k for k, s in enumerate(SOURCES)}
-        for node_id, row in n.iterrows():
-            p = int(row["parent"])
-            if p < 0:
-                continue
-            a = n.loc[p]
-            start = np.array([a["x"], a["y"], a["z"]], dtype=float)
-            end = np.array([row["x"], row["y"], row["z"]], dtype=float)
-            d = end - start
-            length = float(np.linalg.norm(d))
-            axis = d / length if length > 0 else np.array([0.0, 0.0, 1.0])
-            cid = len(rows)
-            cyl_of_node[int(node_id)] = cid
-            src = max(row["source"], a["source"], key=lambda s: rank[s])
-            rows.append({
-                "tree_id": self.tree_id, "cylinder_id": cid, "parent_cylinder": cyl_of_node.get(p, -1),
-                "branch_id": int(row["branch_id"]), "order": int(row["order"]),
-                "start_x": start[0], "start_y": start[1], "start_z": start[2],
-                "axis_x": axis[0], "axis_y": axis[1], "axis_z": axis[2], "length": length,
-                "radius": 0.5 * (float(a["radius"]) + float(row["radius"])),
-                "radius_start": float(a["radius"]), "radius_end": float(row["radius"]), "source": src,
-            })
-        return pd.DataFrame(rows)
+        src_rank = nodes["source"].map(rank).to_numpy()
+        source = np.array(SOURCES, dtype=object)[np.maximum(src_rank[child], src_rank[par])]
+        return pd.DataFrame({
+            "tree_id": self.tree_id, "cylinder_id": np.arange(len(child)), "parent_cylinder": parent_cyl,
+            "branch_id": nodes["branch_id"].to_numpy(int)[child], "order": nodes["order"].to_numpy(int)[child],
+            "start_x": start[:, 0], "start_y": start[:, 1], "start_z": start[:, 2],
+            "axis_x": axis[:, 0], "axis_y": axis[:, 1], "axis_z": axis[:, 2], "length": length,
+            "radius": 0.5 * (radius[par] + radius[child]),
+            "radius_start": radius[par], "radius_end": radius[child], "source": source,
+        })
 
     def volume(self) -> float:
         """Total volume (m³) of the skeleton's frusta."""
