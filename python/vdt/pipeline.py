@@ -40,7 +40,7 @@ from scipy.spatial import cKDTree
 from . import slicing
 from .export import atomic_path, write_csv
 from .ground import ground_stage, remove_noise
-from .pointcloud import PointCloud
+from .pointcloud import PointCloud, principal_direction
 from .metrics import branch_metrics, crown_metrics, plot_summary, stem_tilt
 from .segmentation import Stem, detect_stems, segment_trees
 from .skeleton import Skeleton, build_skeleton
@@ -655,14 +655,6 @@ def _tree_row(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: Fl
     }
 
 
-def _direction(points: FloatArray) -> FloatArray:
-    """Unit principal direction of ``points`` (m), pointing up; vertical for fewer than two."""
-    if len(points) < 2:
-        return np.array([0.0, 0.0, 1.0])
-    _, _, vt = np.linalg.svd(points - points.mean(axis=0), full_matrices=False)
-    return vt[0] if vt[0, 2] >= 0 else -vt[0]
-
-
 def _trace_branches(p: FloatArray, wood: npt.NDArray[np.intp], stem_nodes: list[tuple[FloatArray, float]],
                     z_min: float, step: float, thickness: float, add: Any, branches: list[dict[str, Any]],
                     tree_id: int, base_z: float) -> None:
@@ -702,12 +694,11 @@ def _trace_branches(p: FloatArray, wood: npt.NDArray[np.intp], stem_nodes: list[
         # branch's direction there (the seed cluster's axis: the chord to
         # pieces further out bends with the leaves round them)
         dz = np.abs(centres[:, 2] - seed.origin[2])
-        t = _direction(centres[(dz <= 0.75) | (dz <= np.sort(dz)[1])])
+        t = principal_direction(centres[(dz <= 0.75) | (dz <= np.sort(dz)[1])])
         angle = float(np.degrees(np.arccos(np.clip(abs(float(t @ seed.direction)), -1.0, 1.0))))
         # the branch goes on past the last ring the tracker found: its thin
         # end, in leaves, is a line of points rather than a ring
-        ends = [sl.centre + c[0] * sl.u + c[1] * sl.v
-                for sl, piece in tracked[-3:] for c in [slicing.centre_radius(sl.xy[piece])[0]]]
+        ends = [sl.point(slicing.centre_radius(sl.xy[piece])[0]) for sl, piece in tracked[-3:]]
         beyond = slicing.extent_along(kd, ends[-1], ends[-1] - ends[0]) if np.linalg.norm(ends[-1] - ends[0]) > 0 else 0.0
         branches.append({"tree_id": tree_id, "branch_id": bid, "origin": seed.origin, "direction": seed.direction,
                          "included_angle": angle, "length": float(tracked[-1][0].s + max(beyond, 0.5 * thickness)),
@@ -766,7 +757,7 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
             pieces.append(("stem" if branch_id == 0 else "branch", piece))
             if branch_id == 0:
                 c2, rad = slicing.centre_radius(sl.xy[piece])
-                stem_nodes.append((sl.centre + c2[0] * sl.u + c2[1] * sl.v, rad))
+                stem_nodes.append((sl.point(c2), rad))
         if branch_id == 0:
             pieces += [("cut", g) for g in (slicing.components(sl.xy) if groups is None else groups)
                        if len(g) >= MIN_COMPONENT_POINTS and not in_piece[g].any()]

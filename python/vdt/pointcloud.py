@@ -157,3 +157,20 @@ def points_and_heights(xyz: npt.ArrayLike, height: npt.ArrayLike) -> tuple[npt.N
     if not (np.isfinite(p).all() and np.isfinite(h).all()):
         raise ValueError("xyz and height must be finite (no NaN or inf)")
     return p, h
+
+
+def principal_direction(points: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Unit direction ``(3,)`` of largest spread of ``points`` ``(n, 3)``
+    (m), of arbitrary sign (callers turn it outwards or upwards); vertical
+    for fewer than two points."""
+    q = np.asarray(points, dtype=float).reshape(-1, 3)
+    if len(q) < 2:
+        return np.array([0.0, 0.0, 1.0])
+    _, _, vt = np.linalg.svd(q - q.mean(axis=0), full_matrices=False)
+    return vt[0]
+
+
+def cell_share(inverse: npt.NDArray[np.int64], mask: npt.ArrayLike, n_cells: int) -> npt.NDArray[np.float64]:
+    """Per cell of :func:`voxelise` (``inverse`` maps points to cells), the
+    share of its points where ``mask`` is true."""
+    return np.bincount(inverse, np.asarray(mask, dtype=float), n_cells) / np.bincount(inverse, minlength=n_cells)

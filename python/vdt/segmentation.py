@@ -34,7 +34,7 @@ from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
-from .pointcloud import points_and_heights, voxelise
+from .pointcloud import cell_share, points_and_heights, voxelise
 
 __all__ = ["Stem", "StemDetection", "Segmentation", "detect_stems", "segment_trees"]
 
@@ -379,8 +379,7 @@ def segment_trees(
     pairs = kd.query_pairs(1.8 * voxel, output_type="ndarray")
     w = np.linalg.norm(cells[pairs[:, 0]] - cells[pairs[:, 1]], axis=1)
     if is_wood is not None:
-        share = np.bincount(inverse, is_wood[kept], len(cells)) / np.bincount(inverse, minlength=len(cells))
-        on_wood = share >= 0.3
+        on_wood = cell_share(inverse, is_wood[kept], len(cells)) >= 0.3
         w = np.where(on_wood[pairs[:, 0]] & on_wood[pairs[:, 1]], w, leaf_cost * w)
     # a zero-length edge would read as "no edge" in a sparse matrix
     w = np.maximum(w, 1e-6)
@@ -412,22 +411,27 @@ def segment_trees(
     # crowns cut off by occlusion: hop to the nearest reached cell, whole
     # clusters at a time so a cluster is not split between trees; in rounds,
     # as a hidden crown top is often cut off from a part that is itself cut off
+    lost = np.flatnonzero(cell_tree == UNASSIGNED)
+    if len(lost) == len(cells):  # no stem reached anything: nowhere to carry to
+        lost = lost[:0]
+    # whole clusters are carried, so the clusters stay those of the first round
+    comp_all = csgraph.connected_components(graph[lost][:, lost], directed=False)[1] if len(lost) else lost
     for _ in range(MAX_BRIDGE_ROUNDS):
-        lost = cell_tree == UNASSIGNED
-        if not lost.any() or lost.all():
+        pending = cell_tree[lost] == UNASSIGNED
+        if not pending.any():
             break
-        sub = graph[lost][:, lost]
-        ncomp, comp = csgraph.connected_components(sub, directed=False)
-        lost_idx = np.flatnonzero(lost)
-        reached_idx = np.flatnonzero(~lost)
+        lost_idx, comp = lost[pending], comp_all[pending]
+        reached_idx = np.flatnonzero(cell_tree != UNASSIGNED)
         d, j = cKDTree(cells[reached_idx]).query(cells[lost_idx], distance_upper_bound=max_gap)
-        best = np.full(ncomp, np.inf)
+        best = np.full(comp_all.max() + 1, np.inf)
         np.minimum.at(best, comp, d)
         if not np.isfinite(best).any():
             break
         # each cluster's cell nearest to a reached one: first in (cluster, distance) order
         order = np.lexsort((d, comp))
-        first = order[np.r_[0, np.flatnonzero(np.diff(comp[order])) + 1]]
+        starts = np.r_[0, np.flatnonzero(np.diff(comp[order])) + 1]
+        first = np.full(len(best), -1, np.int64)
+        first[comp[order[starts]]] = order[starts]
         sel = np.isfinite(best)[comp]
         k = first[comp[sel]]
         target = reached_idx[j[k]]

@@ -16,7 +16,7 @@ import numpy as np
 import numpy.typing as npt
 from numpy.polynomial import Polynomial
 
-from .pointcloud import points_and_heights
+from .pointcloud import points_and_heights, principal_direction
 
 __all__ = ["StemAxis", "Slice", "BranchSeed", "stem_axis", "cut_slices", "components", "stem_component", "centre_radius", "extent_along",
            "track",
@@ -246,6 +246,12 @@ class Slice:
     is_dbh: bool = False
     u: FloatArray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]), repr=False)
     v: FloatArray = field(default_factory=lambda: np.array([0.0, 1.0, 0.0]), repr=False)
+
+    def point(self, xy: npt.ArrayLike) -> FloatArray:
+        """The 3D point ``(3,)`` (m) of slab coordinates ``xy`` ``(2,)``,
+        e.g. a fitted centre."""
+        x, y = np.asarray(xy, dtype=float).reshape(2)
+        return self.centre + x * self.u + y * self.v
 
 
 def _frame(t: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -532,8 +538,9 @@ def track(
                 continue
             piece = near
         misses = 0
-        new_c = c_pred + centre2[0] * u + centre2[1] * v
-        out.append((Slice(s, c_pred, t, xy, idx, False, u, v), piece))
+        sl = Slice(s, c_pred, t, xy, idx, False, u, v)
+        new_c = sl.point(centre2)
+        out.append((sl, piece))
         move = new_c - c
         t = t + move / np.linalg.norm(move)
         t /= np.linalg.norm(t)
@@ -702,8 +709,7 @@ def branch_seeds(
         if len(q) < min_points:
             continue
         centre = q.mean(axis=0)
-        w, v = np.linalg.eigh(np.cov((q - centre).T))
-        d = v[:, 2]
+        d = principal_direction(q)
         sx, sy = np.interp(centre[2], c[:, 2], c[:, 0]), np.interp(centre[2], c[:, 2], c[:, 1])
         outward = np.array([centre[0] - sx, centre[1] - sy, 0.0])
         if float(d @ outward) < 0:

@@ -50,7 +50,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _core
-from .pointcloud import PointCloud, voxelise
+from .pointcloud import PointCloud, cell_share, voxelise
 
 __all__ = ["WoodLeaf", "separate_wood", "geometric_features", "WEIGHTS", "FEATURES"]
 
@@ -122,14 +122,8 @@ class WoodLeaf:
             raise ValueError(f"threshold must be in [0, 1], got {threshold}")
         if self.support is None:
             raise ValueError("this WoodLeaf keeps no support points: make it with separate_wood()")
-        n_support = len(self.support)
-        frac = np.bincount(self.inverse, self.score >= threshold, n_support) / np.bincount(self.inverse,
-                                                                                          minlength=n_support)
-        lab = frac >= 0.5
-        if self.params.get("smoothing"):
-            lab = _majority(lab, self.support, self.params["radius"], self.params["smoothing"],
-                            0 if threads is None else int(threads))
-        return lab[self.inverse]
+        return _labels(self.score, self.inverse, self.support, threshold, self.params["radius"],
+                       self.params["smoothing"], 0 if threads is None else int(threads))
 
     @property
     def features(self) -> dict[str, npt.NDArray[np.float64]]:
@@ -208,6 +202,17 @@ def _intensity_term(intensity: Any, cloud_or_xyz: Any, n: int) -> npt.NDArray[np
     # robust standardisation: raw units differ between scanners and files
     q25, q50, q75 = np.percentile(i, [25, 50, 75])
     return INTENSITY_WEIGHT * (i - q50) / max(q75 - q25, 1e-12)
+
+
+def _labels(score: npt.NDArray[np.float64], inverse: npt.NDArray[np.int64], support: npt.NDArray[np.float64],
+            threshold: float, radius: float, smoothing: int, threads: int) -> npt.NDArray[np.bool_]:
+    """Per point: wood if most of its voxel's points score ``threshold`` or
+    more, after ``smoothing`` rounds of the neighbours' majority vote. The
+    vote is on voxels, not points: a voxel's points share one neighbourhood."""
+    lab = cell_share(inverse, score >= threshold, len(support)) >= 0.5
+    if smoothing:
+        lab = _majority(lab, support, radius, smoothing, threads)
+    return lab[inverse]
 
 
 def _majority(labels: npt.NDArray[np.bool_], support: npt.NDArray[np.float64],
@@ -290,13 +295,7 @@ def separate_wood(
     if extra is not None:
         z += extra
     score = 1.0 / (1.0 + np.exp(-z))
-    # vote on voxels, not points: a voxel's points share one neighbourhood,
-    # and the voxel's label is the majority of its points' scores
-    wood_frac = np.bincount(inverse, score >= threshold, len(support)) / np.bincount(inverse, minlength=len(support))
-    lab = wood_frac >= 0.5
-    if smoothing:
-        lab = _majority(lab, support, radius, smoothing, nthreads)
-    wood = lab[inverse]
+    wood = _labels(score, inverse, support, threshold, radius, smoothing, nthreads)
     t3 = time.perf_counter()
     params = {
         "radius": radius, "k": k, "threshold": threshold, "smoothing": smoothing,
