@@ -8,13 +8,16 @@ true one) is compared with its truth:
 - height (target within 0.2 m), crown widths N-S and E-W (within 0.3 m),
   stem tilt (within 1 degree): the share of trees within the target and the
   mean absolute error;
-- first-order branches: the share of true branches found (traced branches
-  and true ones are paired one to one with the least total distance
-  between their origins, where each branch's axis meets the stem's, and a
-  pair within 35 cm counts), of those the share with length within 20 % and
-  included angle within 5 degrees (targets 80 %, and the two tolerances);
-  the share of traced branches that are true ones, and the mean error of
-  the number of branches per tree (Table 2's count);
+- first-order branches: the share of true branches found, of those the
+  share with length within 20 % and included angle within 5 degrees
+  (targets 80 %, and the two tolerances); the share of traced branches that
+  are true ones, and the mean error of the number of branches per tree
+  (Table 2's count). A traced branch is the true branch that most of the
+  scanned points in its slices come from (the simulator labels each point
+  with its part; a twig and its leaves count with their branch); it finds
+  that branch if its origin, where its axis meets the stem's, is within
+  35 cm of the true one. Where two traced branches find the same one, the
+  nearer origin counts and the other is a false one;
 - stem volume: the skeleton's frusta against the true sections (area x 0.5 m).
 
 Prints a table and writes ``benches/out/skeleton_metrics.md``. About 6
@@ -31,7 +34,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "benches" / "out"
@@ -51,12 +53,23 @@ def main() -> None:
     plots = (("rubber-5y", 0), ("rubber-10y", 1), ("rubber-20y", 2))
     only = sys.argv[1:]  # e.g. ``rubber-10y``: just that plot
     for preset, seed in [p for p in plots if not only or p[0] in only]:
-        scan = plot(preset, seed=seed).scan(seed=seed)
+        scene = plot(preset, seed=seed)
+        scan = scene.scan(seed=seed)
         t0 = time.perf_counter()
         res = vdt.measure_plot(scan, progress=False, branch_step=0.25)
         dt = time.perf_counter() - t0
         truth, sec = scan.truth.trees, scan.truth.sections
         t = res.trees
+        # each scanned point's true tree and first-order branch (0 the stem, -1 none)
+        a = scan.points.attributes
+        point_tree = np.asarray(a["tree_id"])
+        point_branch = np.full(len(point_tree), -1, np.int32)
+        for tree in scene.trees:
+            on = point_tree == tree.tree_id
+            point_branch[on] = tree.first_order(np.asarray(a["part_id"])[on])
+        slice_id = res.labels["slice_id"]
+        by_slice = np.argsort(slice_id, kind="stable")
+        bounds = np.searchsorted(slice_id[by_slice], np.arange(int(slice_id.max()) + 2))
         err: dict[str, list[float]] = {k: [] for k in ("height", "crown_width_ns", "crown_width_ew", "tilt")}
         vol = []
         found = 0
@@ -79,16 +92,31 @@ def main() -> None:
             n_count_err.append(abs(len(fb) - len(tb)))
             if not len(fb) or not len(tb):
                 continue
-            # one traced branch per true one: the pairing with the least total
-            # distance between origins, where the branch's axis meets the
-            # stem's (a traced branch's x, y, z; the truth's base section
-            # centre less its arc length s along the tangent)
+            # which true branch each traced one followed: the most common
+            # (tree, first-order branch) among the points of its slices
+            part_of = {int(p): i for i, p in enumerate(tb["part_id"])}
+            ident = np.full(len(fb), -1)
+            sections = res.sections[res.sections.tree_id == got["tree_id"]]
+            for j, b in fb.iterrows():
+                ids = sections.loc[sections.branch_id == b["branch_id"], "section_id"].to_numpy()
+                pts = np.concatenate([by_slice[bounds[k]:bounds[k + 1]] for k in ids]) if len(ids) else np.zeros(0, int)
+                pts = pts[point_branch[pts] >= 0]
+                if len(pts):
+                    pairs, counts = np.unique(np.c_[point_tree[pts], point_branch[pts]], axis=0, return_counts=True)
+                    tree_k, branch_k = pairs[counts.argmax()]
+                    if tree_k == tr["tree_id"] and branch_k in part_of:
+                        ident[j] = part_of[int(branch_k)]
+            # origins: where each branch's axis meets the stem's (a traced
+            # branch's x, y, z; the truth's base section centre less its arc
+            # length s along the tangent)
             true_origin = tb[["x", "y", "z"]].to_numpy() - tb[["s"]].to_numpy() * tb[["tx", "ty", "tz"]].to_numpy()
-            dist = np.linalg.norm(true_origin[:, None] - fb[["x", "y", "z"]].to_numpy()[None], axis=2)
-            ti, fi = linear_sum_assignment(np.where(dist <= MATCH, dist, 1e6))
-            for i, j in zip(ti, fi):
-                if dist[i, j] > MATCH:
+            ours = fb[["x", "y", "z"]].to_numpy()
+            for i in range(len(tb)):
+                cand = np.flatnonzero(ident == i)
+                dist = np.linalg.norm(ours[cand] - true_origin[i], axis=1)
+                if not len(cand) or dist.min() > MATCH:
                     continue
+                j = cand[dist.argmin()]
                 n_found_b += 1
                 n_len += abs(fb.loc[j, "length"] / tb.loc[i, "length"] - 1) <= 0.2
                 n_ang += abs(fb.loc[j, "included_angle"] - tb.loc[i, "included_angle"]) <= 5.0

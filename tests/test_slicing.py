@@ -300,8 +300,60 @@ def test_branch_seeds_leave_out_what_does_not_grow_from_the_stem() -> None:
     assert len(seeds) == 1
     assert _angle_deg(seeds[0].direction, out) < 5.0
     # with the tests off, the other two are found as well
-    loose = branch_seeds(pts, centres, np.full(17, 0.12), z_min=3.0, max_offset=10.0, max_zenith=180.0)
+    loose = branch_seeds(pts, centres, np.full(17, 0.12), z_min=3.0, max_offset=10.0, max_zenith=180.0,
+                         min_junction=0)
     assert len(loose) == 3
+
+
+def test_branch_seeds_leave_out_a_twig_that_points_at_the_stem_but_does_not_join_it() -> None:
+    """A twig of a lower branch growing up past the stem: its line meets the
+    stem (so the offset test passes), but it starts 15 cm out and leaves the
+    gap to the stem's surface empty."""
+    from vdt.slicing import branch_seeds
+
+    rng = np.random.default_rng(4)
+    stem = _tube([0.0, 0.0, 0.0], [0, 0, 1], 0.12, 8.0, 80000, rng)
+    d = np.array([math.sin(math.radians(45)), 0.0, math.cos(math.radians(45))])
+    grows = _tube([0.0, 0.0, 4.0], d, 0.035, 2.0, 12000, rng)
+    # the same direction on the far side, on the line from the axis at
+    # z = 6, but starting 0.15 m beyond the stem's surface
+    d2 = np.array([-d[0], 0.0, d[2]])
+    start = np.array([0.0, 0.0, 6.0]) + (0.12 + 0.15) / d[0] * d2
+    twig = _tube(start, d2, 0.02, 1.0, 4000, rng)
+    pts = np.vstack([stem, grows, twig])
+    pts = pts[(np.hypot(pts[:, 0], pts[:, 1]) > 0.11) | (pts[:, 2] < 3.5)]
+    centres = np.c_[np.zeros(17), np.zeros(17), np.arange(0.0, 8.5, 0.5)]
+    seeds = branch_seeds(pts, centres, np.full(17, 0.12), z_min=3.0)
+    assert len(seeds) == 1 and _angle_deg(seeds[0].direction, d) < 5.0
+    both = branch_seeds(pts, centres, np.full(17, 0.12), z_min=3.0, min_junction=0)
+    assert len(both) == 2 and _angle_deg(both[1].direction, d2) < 5.0
+
+
+def test_branch_seeds_split_a_whorl_into_its_branches() -> None:
+    """Two branches leaving the stem at the same height 30 degrees apart:
+    their shell points form one cluster, whose axis runs between them."""
+    from vdt.slicing import branch_seeds
+
+    rng = np.random.default_rng(5)
+    stem = _tube([0.0, 0.0, 0.0], [0, 0, 1], 0.12, 8.0, 80000, rng)
+    dirs = []
+    for az in (0.0, 30.0):
+        dirs.append(np.array([math.sin(math.radians(45)) * math.cos(math.radians(az)),
+                              math.sin(math.radians(45)) * math.sin(math.radians(az)), math.cos(math.radians(45))]))
+    pts = np.vstack([stem] + [_tube([0.0, 0.0, 4.0], d, 0.035, 2.0, 12000, rng) for d in dirs])
+    pts = pts[(np.hypot(pts[:, 0], pts[:, 1]) > 0.11) | (pts[:, 2] < 3.5)]
+    centres = np.c_[np.zeros(17), np.zeros(17), np.arange(0.0, 8.5, 0.5)]
+    whole = branch_seeds(pts, centres, np.full(17, 0.12), z_min=3.0, line_tolerance=None)
+    assert len(whole) == 1 and min(_angle_deg(whole[0].direction, d) for d in dirs) > 8.0
+    seeds = branch_seeds(pts, centres, np.full(17, 0.12), z_min=3.0)
+    assert len(seeds) == 2
+    got = sorted(seeds, key=lambda b: float(np.arctan2(b.direction[1], b.direction[0])))
+    for seed, d in zip(got, dirs):
+        assert _angle_deg(seed.direction, d) < 5.0
+        assert np.linalg.norm(seed.origin - [0.0, 0.0, 4.0]) < 0.08
+    # the draws are seeded: the same points give the same seeds
+    again = branch_seeds(pts, centres, np.full(17, 0.12), z_min=3.0)
+    assert [b.origin.tolist() for b in again] == [b.origin.tolist() for b in seeds]
 
 
 def test_extent_along_reaches_the_end_of_a_thin_line_and_stops_at_a_gap() -> None:

@@ -211,3 +211,27 @@ def test_truth_sections_table():
     assert np.all(np.diff(stem.girth_diameter.to_numpy()[2:]) < 0)  # tapers above the butt
     dbh = tree.truth()["dbh"]
     assert stem.girth_diameter.iloc[1] > dbh > stem.girth_diameter.iloc[2]  # s = 1.0 > 1.3 > 1.5
+
+
+def test_first_order_maps_each_twig_to_the_branch_it_grows_from():
+    tree = plot("rubber-10y", 0, resolution=COARSE).trees[0]
+    n = len(tree.branches)
+    twigs = tree.tubes[n:]
+    assert twigs, "the preset's branches carry twigs"
+    assert tree.first_order(np.arange(n + 1)).tolist() == list(range(n + 1))
+    assert tree.first_order([-1, len(tree.tubes) + 1]).tolist() == [-1, -1]
+    for tw in twigs:
+        k = int(tree.first_order([tw.part_id])[0])
+        parent = tree.tubes[k - 1]
+        along = parent.axis.point(np.linspace(0.0, parent.spec.length, 20001))
+        # the twig starts on its parent's axis (sampled every 0.1 mm or finer)
+        assert np.min(np.linalg.norm(along - tw.axis.point(np.array([0.0]))[0], axis=1)) < 1e-3
+
+
+def test_synthetic_trees_docstring_examples_run():
+    import doctest
+
+    import vdt.synthetic.trees
+
+    failed, tried = doctest.testmod(vdt.synthetic.trees, raise_on_error=False, verbose=False)
+    assert tried > 0 and failed == 0

@@ -667,7 +667,7 @@ def _trace_branches(p: FloatArray, wood: npt.NDArray[np.intp], stem_nodes: list[
     centres, radii = centres[order], radii[order]
     everything = np.arange(len(p))
     kd = cKDTree(p)
-    taken: list[FloatArray] = []
+    claimed = np.zeros(len(p), bool)  # points in the pieces of branches already traced
     for seed in slicing.branch_seeds(p[wood], centres, radii, z_min=z_min - 0.3):
         # the first cut goes through the seed itself: the branch's base.
         # Seeds come from wood points; the branch is then followed through
@@ -679,12 +679,13 @@ def _trace_branches(p: FloatArray, wood: npt.NDArray[np.intp], stem_nodes: list[
         # are a metre long and more, so three slices at least
         if len(tracked) < 3:
             continue
-        # the same branch reached from a second seed: its pieces overlap the first's
-        path = np.array([sl.centre for sl, _ in tracked])  # the axis points each slice was cut at
-        if taken and min(float(np.min(np.linalg.norm(q[:, None, :] - path[None, :, :], axis=2)))
-                         for q in taken) < 0.1:
+        # the same branch reached from a second seed (a thick branch's
+        # shell points can hold two lines): most of its pieces' points are
+        # another's. Branches of a whorl start side by side but share few
+        pieces = np.concatenate([sl.index[piece] for sl, piece in tracked])
+        if claimed[pieces].mean() > 0.5:
             continue
-        taken.append(path)
+        claimed[pieces] = True
         bid = len([b for b in branches if b["tree_id"] == tree_id]) + 1
         for tsl, piece in tracked:
             add(tsl, everything, piece, float(tsl.centre[2] - base_z), thickness, branch_id=bid)

@@ -788,6 +788,29 @@ class Tree:
         """The whole tree (stem, branches, twigs, leaves), cached."""
         return self._mesh
 
+    def first_order(self, part_id: npt.ArrayLike) -> npt.NDArray[np.int32]:
+        """The first-order branch each part belongs to: 0 for the stem, ``k``
+        for branch ``k``, its twigs and their leaves, -1 for anything else.
+
+        Tells which true branch a traced one followed, from the ``part_id``
+        of the scanned points it holds.
+
+        Example:
+            >>> import numpy as np
+            >>> from vdt.synthetic import Branch, Stem, Tree
+            >>> twig = Branch(0.5, 0.0, 40.0, 0.3, 0.01)
+            >>> tree = Tree(0, Stem(0.0, 0.0, 0.0, 6.0, 0.2), (Branch(3.0, 0.0, 45.0, 1.5, 0.05, twigs=(twig,)),
+            ...                                              Branch(4.0, 180.0, 45.0, 1.5, 0.05)))
+            >>> tree.first_order(np.array([0, 1, 2, 3, -1, 9])).tolist()  # part 3 is branch 1's twig
+            [0, 1, 2, 1, -1, -1]
+        """
+        # part ids: the stem, branches 1..n, then each branch's twigs in turn
+        lookup = np.concatenate([np.arange(len(self.branches) + 1)]
+                                + [np.full(len(b.twigs), k) for k, b in enumerate(self.branches, start=1)])
+        p = np.asarray(part_id, dtype=np.int64)
+        inside = (p >= 0) & (p < len(lookup))
+        return np.where(inside, lookup[np.clip(p, 0, len(lookup) - 1)], -1).astype(np.int32)
+
     # -- truth ------------------------------------------------------------
 
     def _exit_sigma(self, tb: _Tube) -> float:
