@@ -796,6 +796,16 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
         sl, start, rad = last
         for tsl, piece in slicing.track(p[wi], start, sl.tangent, rad, step=step, thickness=thickness, s0=sl.s):
             add(tsl, wi, piece, float(tsl.centre[2] - axis.base_z), thickness)
+            last = (tsl, *stem_nodes[-1])
+        # the upper stem is thin and among leaves, where the wood/leaf score
+        # often calls it leaf: on from where the wood ran out, through all
+        # the tree's points (on the 20-year plot the wood alone stopped
+        # tall stems at half their height, below a third of their branches)
+        sl, start, rad = last
+        everything = np.arange(len(p))
+        for tsl, piece in slicing.track(p, start, sl.tangent, rad, step=step, thickness=thickness, s0=sl.s,
+                                        max_misses=2):
+            add(tsl, everything, piece, float(tsl.centre[2] - axis.base_z), thickness)
     if branch_step is not None and len(stem_nodes) >= 2:
         _trace_branches(p, wi, stem_nodes, axis.base_z + cb, branch_step, thickness, add, new_branches,
                         stem.tree_id, axis.base_z)
