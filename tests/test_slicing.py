@@ -253,6 +253,12 @@ def test_track_follows_a_leaning_tube_to_its_end() -> None:
         off = np.linalg.norm(np.cross(centre, d))  # distance from the true axis
         assert off < 0.01 and r == pytest.approx(0.05, abs=0.005)
     assert _angle_deg(out[-1][0].tangent, d) < 3.0
+    # a KD-tree built once gives the same slices
+    from scipy.spatial import cKDTree
+
+    again = track(cKDTree(pts), start, d0, 0.05, step=0.25, thickness=0.05)
+    assert [(sl.s, sl.index.tolist(), piece.tolist()) for sl, piece in again] == \
+        [(sl.s, sl.index.tolist(), piece.tolist()) for sl, piece in out]
 
 
 def test_branch_seeds_find_each_branch_where_it_leaves_the_stem() -> None:
@@ -354,6 +360,10 @@ def test_branch_seeds_split_a_whorl_into_its_branches() -> None:
     # the draws are seeded: the same points give the same seeds
     again = branch_seeds(pts, centres, np.full(17, 0.12), z_min=3.0)
     assert [b.origin.tolist() for b in again] == [b.origin.tolist() for b in seeds]
+    with pytest.raises(ValueError, match="line_tolerance"):
+        branch_seeds(pts, centres, np.full(17, 0.12), z_min=3.0, line_tolerance=0.0)
+    with pytest.raises(ValueError, match="min_junction"):
+        branch_seeds(pts, centres, np.full(17, 0.12), z_min=3.0, min_junction=-1)
 
 
 def test_extent_along_reaches_the_end_of_a_thin_line_and_stops_at_a_gap() -> None:

@@ -360,11 +360,12 @@ def measure_plot(
         branch_step: Spacing (m) of slices along first-order branches, which
             are then found where they leave the stem above the crown base
             and followed outwards (:func:`vdt.slicing.branch_seeds`,
-            :func:`vdt.slicing.track`); default None, stems only. Experimental:
-            on simulated rubber plots 6 to 9 in 10 branches are found (fewer
-            on older, taller trees), 3 in 4 traced branches are true ones,
-            and lengths and angles are within 20 % and 5 degrees for a third
-            to two thirds of them (``benches/RESULTS.md``).
+            :func:`vdt.slicing.track`); default None, stems only. On the
+            simulated 5- and 10-year rubber plots 88 and 84 % of branches
+            are found, their angles within 5 degrees for 93 to 95 % and
+            their lengths within 20 % for 67 to 79 %; on the 20-year plot,
+            whose upper stems the crowns below hide, half of them
+            (``benches/RESULTS.md``). A run takes about three times as long.
         min_tree_height: A detected stem whose tree does not reach this
             height (m) is a stump, post or shrub: it goes to ``rejected``
             (kind ``"short"``) and its points to no tree.
@@ -673,7 +674,7 @@ def _trace_branches(p: FloatArray, wood: npt.NDArray[np.intp], stem_nodes: list[
         # Seeds come from wood points; the branch is then followed through
         # all the tree's points, as the wood/leaf score misses thin branches
         start = seed.centre - step * seed.direction
-        tracked = slicing.track(p, start, seed.direction, seed.radius, step=step, thickness=thickness,
+        tracked = slicing.track(kd, start, seed.direction, seed.radius, step=step, thickness=thickness,
                                 s0=seed.s0 - step, max_growth=3.0, max_misses=3)
         # a twig, a leaf cluster or a stub is not a first-order branch: those
         # are a metre long and more, so three slices at least

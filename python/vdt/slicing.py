@@ -475,7 +475,8 @@ def track(
     branches but the stem is still a clear ring in each slice.
 
     Args:
-        xyz: Points ``(n, 3)`` (m), typically one tree's wood points.
+        xyz: Points ``(n, 3)`` (m), typically one tree's wood points, or a
+            :class:`scipy.spatial.cKDTree` of them (built once for many calls).
         start: Axis point ``(3,)`` (m) to start from (not sliced itself).
         direction: Axis direction there ``(3,)``.
         radius: The piece's radius at ``start`` (m).
@@ -490,7 +491,8 @@ def track(
     """
     from scipy.spatial import cKDTree
 
-    p = np.asarray(xyz, dtype=float)
+    kd = xyz if isinstance(xyz, cKDTree) else None
+    p = kd.data if kd is not None else np.asarray(xyz, dtype=float)
     if p.ndim != 2 or p.shape[1] != 3:
         raise ValueError(f"xyz must have shape (n, 3), got {p.shape}")
     c = np.asarray(start, dtype=float).reshape(3)
@@ -502,7 +504,8 @@ def track(
     out: list[tuple[Slice, npt.NDArray[np.intp]]] = []
     if len(p) == 0:
         return out
-    kd = cKDTree(p)
+    if kd is None:
+        kd = cKDTree(p)
     r, s, misses = float(radius), float(s0), 0
     while len(out) < max_slices:
         s += step
@@ -617,7 +620,7 @@ def _lines(q: FloatArray, tol: float, min_points: int, rng: np.random.Generator,
     holds ``min_points`` and ``min_share`` of the cluster."""
     rest = np.arange(len(q))
     out: list[npt.NDArray[np.intp]] = []
-    while len(rest) >= min_points:
+    while len(rest) >= max(min_points, 2):
         pts = q[rest]
         best: npt.NDArray[np.bool_] | None = None
         for _ in range(trials):
@@ -710,9 +713,9 @@ def branch_seeds(
     the stem's surface and the shell along its line. A twig of a lower
     branch that grows up past the stem passes both tests above (its line
     can point at the stem) but leaves that gap empty. On the 10-year plot
-    this drops 23 of the 27 traces that were twigs of branches already
-    traced (each counted as one more branch), and no branch traced from
-    its true base.
+    this cut the traced branches from 114 to 80 (most of those dropped
+    were second traces of a branch, seeded at one of its twigs), and the
+    74 branches found stayed found.
 
     Args:
         xyz: Wood points of one tree ``(n, 3)`` (m).
@@ -746,6 +749,10 @@ def branch_seeds(
         raise ValueError(f"xyz must have shape (n, 3), got {p.shape}")
     if len(c) != len(r):
         raise ValueError(f"{len(c)} stem centres but {len(r)} radii")
+    if line_tolerance is not None:
+        _positive(line_tolerance=line_tolerance)
+    if min_junction < 0:
+        raise ValueError(f"min_junction must be 0 (no junction test) or more points, got {min_junction}")
     ok = np.isfinite(c).all(axis=1) & np.isfinite(r)
     c, r = c[ok], r[ok]
     if len(c) < 2 or len(p) == 0:
