@@ -261,6 +261,23 @@ def test_track_follows_a_leaning_tube_to_its_end() -> None:
         [(sl.s, sl.index.tolist(), piece.tolist()) for sl, piece in out]
 
 
+def test_track_stops_where_the_piece_gets_wider_than_max_radius() -> None:
+    """A thin branch ends against something thicker on its line (another
+    branch, a leaf clump): the growth test lets the track run on into it,
+    a cap on the radius stops it at the branch's end."""
+    from vdt.slicing import track
+
+    rng = np.random.default_rng(7)
+    d = np.array([1.0, 0.0, 0.0])
+    thin = _tube([0.0, 0.0, 0.0], d, 0.03, 2.0, 20000, rng)
+    thick = _tube([2.0, 0.0, 0.0], d, 0.08, 1.5, 30000, rng)
+    pts = np.vstack([thin, thick])
+    on = track(pts, [0.0, 0.0, 0.0], d, 0.03, step=0.25, thickness=0.05, max_growth=3.0)
+    capped = track(pts, [0.0, 0.0, 0.0], d, 0.03, step=0.25, thickness=0.05, max_growth=3.0, max_radius=0.055)
+    assert max(sl.s for sl, _ in on) > 3.0  # ran on through the thick part
+    assert max(sl.s for sl, _ in capped) == pytest.approx(2.0, abs=0.01)
+
+
 def test_branch_seeds_find_each_branch_where_it_leaves_the_stem() -> None:
     from vdt.slicing import branch_seeds
 

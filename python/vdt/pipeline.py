@@ -361,10 +361,10 @@ def measure_plot(
             are then found where they leave the stem above the crown base
             and followed outwards (:func:`vdt.slicing.branch_seeds`,
             :func:`vdt.slicing.track`); default None, stems only. On the
-            simulated 5- and 10-year rubber plots 88 and 84 % of branches
+            simulated 5- and 10-year rubber plots 88 and 85 % of branches
             are found, their angles within 5 degrees for 93 to 95 % and
-            their lengths within 20 % for 67 to 79 %; on the 20-year plot,
-            whose upper stems the crowns below hide, half of them
+            their lengths within 20 % for 79 to 81 %; on the 20-year plot,
+            whose upper stems the crowns below hide, 43 % are found
             (``benches/RESULTS.md``). A run takes about three times as long.
         min_tree_height: A detected stem whose tree does not reach this
             height (m) is a stump, post or shrub: it goes to ``rejected``
@@ -674,8 +674,11 @@ def _trace_branches(p: FloatArray, wood: npt.NDArray[np.intp], stem_nodes: list[
         # Seeds come from wood points; the branch is then followed through
         # all the tree's points, as the wood/leaf score misses thin branches
         start = seed.centre - step * seed.direction
+        # no piece wider than the base: past its end a track runs on into
+        # leaf clumps and other branches, which are (on the 10-year plot
+        # this took lengths within 20 % from 67 to 79 % of branches)
         tracked = slicing.track(kd, start, seed.direction, seed.radius, step=step, thickness=thickness,
-                                s0=seed.s0 - step, max_growth=3.0, max_misses=3)
+                                s0=seed.s0 - step, max_growth=3.0, max_misses=3, max_radius=1.5 * seed.radius + 0.01)
         # a twig, a leaf cluster or a stub is not a first-order branch: those
         # are a metre long and more, so three slices at least
         if len(tracked) < 3:

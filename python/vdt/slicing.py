@@ -455,6 +455,7 @@ def track(
     max_slices: int = 200,
     max_misses: int = 1,
     max_growth: float = 1.5,
+    max_radius: float = np.inf,
 ) -> list[tuple[Slice, npt.NDArray[np.intp]]]:
     """Follows a stem (or branch) slice by slice from a known point.
 
@@ -467,7 +468,9 @@ def track(
     is followed, a single bad centre is not) and the radius. A piece that
     grows beyond ``max_growth`` times the radius (the cut ran into leaves, a
     twig or a fork) is cut down to its points within 1.5 radii of the
-    predicted axis, or counts as a miss. Tracking stops after
+    predicted axis, or counts as a miss; so does a piece wider than
+    ``max_radius`` (a branch is thickest at its base, and a track that
+    widens beyond it has run into something else). Tracking stops after
     ``max_misses`` consecutive slices without the piece, or after
     ``max_slices``.
 
@@ -483,6 +486,7 @@ def track(
         step, thickness: Slice spacing and thickness along the axis (m).
         s0: Arc length at ``start``; slices get ``s0 + step``, ``s0 + 2 step``...
         max_slices, max_misses, max_growth: When to stop.
+        max_radius: Widest piece (m) taken, whatever the growth.
 
     Returns:
         ``(slice, piece)`` pairs: the :class:`Slice` (all its points, centred
@@ -527,13 +531,13 @@ def track(
             c = c_pred
             continue
         centre2, r_new = centre_radius(xy[piece])
-        if r_new > max_growth * r:
+        if r_new > min(max_growth * r, max_radius):
             # the piece ran into leaves, a twig or a fork: keep only its
             # points near the predicted axis; if too few, a miss
             near = piece[np.linalg.norm(xy[piece], axis=1) <= 1.5 * r + 0.01]
             if len(near) >= 5:
                 centre2, r_new = centre_radius(xy[near])
-            if len(near) < 5 or r_new > max_growth * r:
+            if len(near) < 5 or r_new > min(max_growth * r, max_radius):
                 misses += 1
                 if misses > max_misses:
                     break
