@@ -656,7 +656,7 @@ def _tree_row(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: Fl
     }
 
 
-def _trace_branches(p: FloatArray, wood: npt.NDArray[np.intp], stem_nodes: list[tuple[FloatArray, float]],
+def _trace_branches(p: FloatArray, kd: cKDTree, wood: npt.NDArray[np.intp], stem_nodes: list[tuple[FloatArray, float]],
                     z_min: float, step: float, thickness: float, add: Any, branches: list[dict[str, Any]],
                     tree_id: int, base_z: float) -> None:
     """First-order branches: seeds where they leave the stem
@@ -667,16 +667,16 @@ def _trace_branches(p: FloatArray, wood: npt.NDArray[np.intp], stem_nodes: list[
     order = np.argsort(centres[:, 2])
     centres, radii = centres[order], radii[order]
     everything = np.arange(len(p))
-    kd = cKDTree(p)
     claimed = np.zeros(len(p), bool)  # points in the pieces of branches already traced
     for seed in slicing.branch_seeds(p[wood], centres, radii, z_min=z_min - 0.3):
         # the first cut goes through the seed itself: the branch's base.
         # Seeds come from wood points; the branch is then followed through
         # all the tree's points, as the wood/leaf score misses thin branches
         start = seed.centre - step * seed.direction
-        # no piece wider than the base: past its end a track runs on into
-        # leaf clumps and other branches, which are (on the 10-year plot
-        # this took lengths within 20 % from 67 to 79 % of branches)
+        # no piece wider than the base: past a branch's thin end the track
+        # would run on into leaf clumps and other branches, which are wider
+        # (on the 10-year plot the cap took lengths within 20 % from 67 to
+        # 79 % of branches)
         tracked = slicing.track(kd, start, seed.direction, seed.radius, step=step, thickness=thickness,
                                 s0=seed.s0 - step, max_growth=3.0, max_misses=3, max_radius=1.5 * seed.radius + 0.01)
         # a twig, a leaf cluster or a stub is not a first-order branch: those
@@ -779,6 +779,7 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
     slices = slicing.cut_slices(p[near], h[near], axis, step=step, thickness=thickness, start=step,
                                 dbh_height=dbh_height, max_radius=2.0 * radius + 0.3)
     last = None
+    tree_kd: cKDTree | None = None  # all the tree's points: the upper stem's and the branches' tracking
     for sl in slices:
         th = thickness
         groups = slicing.components(sl.xy)
@@ -807,12 +808,13 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
         # tall stems at half their height, below a third of their branches)
         sl, start, rad = last
         everything = np.arange(len(p))
-        for tsl, piece in slicing.track(p, start, sl.tangent, rad, step=step, thickness=thickness, s0=sl.s,
+        tree_kd = cKDTree(p)
+        for tsl, piece in slicing.track(tree_kd, start, sl.tangent, rad, step=step, thickness=thickness, s0=sl.s,
                                         max_misses=2):
             add(tsl, everything, piece, float(tsl.centre[2] - axis.base_z), thickness)
     if branch_step is not None and len(stem_nodes) >= 2:
-        _trace_branches(p, wi, stem_nodes, axis.base_z + cb, branch_step, thickness, add, new_branches,
-                        stem.tree_id, axis.base_z)
+        _trace_branches(p, cKDTree(p) if tree_kd is None else tree_kd, wi, stem_nodes, axis.base_z + cb, branch_step,
+                        thickness, add, new_branches, stem.tree_id, axis.base_z)
     jobs_xy.extend(new_xy)
     jobs_meta.extend(new_meta)
     members.extend(new_members)
