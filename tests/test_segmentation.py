@@ -87,8 +87,33 @@ def test_cut_off_crown_bridged_across_a_small_gap():
     pts = np.vstack([stem, crown])
     seg = segment_trees(pts, pts[:, 2], detect_stems(pts, pts[:, 2]), max_gap=0.5)
     assert (seg.tree_id == 1).mean() > 0.995 and seg.params["n_bridged"] > 0
-    seg = segment_trees(pts, pts[:, 2], detect_stems(pts, pts[:, 2]), max_gap=0.05)
+    seg = segment_trees(pts, pts[:, 2], detect_stems(pts, pts[:, 2]), max_gap=0.05, float_gap=0.0)
     assert (seg.tree_id[len(stem):] == UNASSIGNED).mean() > 0.9
+
+
+def test_floating_crown_top_jumps_further_than_a_standing_cluster():
+    """A crown top 0.8 m above the rest of its tree, off the ground, is a
+    part of that tree (float_gap); a cluster as far away that stands on the
+    ground may be a tree of its own and stays unassigned (max_gap)."""
+    rng = np.random.default_rng(6)
+    stem = cylinder(0.0, 0.0, 0.1, 0.0, 4.0, 20000, rng)
+    top = np.c_[rng.uniform(-0.2, 0.2, (4000, 2)), rng.uniform(4.8, 5.6, 4000)]  # 0.8 m gap
+    standing = cylinder(0.95, 0.0, 0.03, 0.0, 3.0, 6000, rng)  # 0.8 m beside the stem's surface
+    pts = np.vstack([stem, top, standing])
+    found = detect_stems(pts, pts[:, 2], min_diameter=0.1)
+    assert len(found.stems) == 1
+    n = len(stem)
+    seg = segment_trees(pts, pts[:, 2], found, max_gap=0.5)
+    assert (seg.tree_id[n:n + len(top)] == found.stems[0].tree_id).all()
+    assert (seg.tree_id[n + len(top):] == UNASSIGNED).all()
+    assert seg.params["n_bridged_floating"] > 0
+    assert len(seg.unassigned) == 1 and seg.unassigned[0]["x"] == pytest.approx(0.95, abs=0.05)
+    # beyond float_gap, or with it off, the top stays cut off
+    for far in (dict(float_gap=0.7), dict(float_gap=0.0)):
+        off = segment_trees(pts, pts[:, 2], found, max_gap=0.5, **far)
+        assert (off.tree_id[n:n + len(top)] == UNASSIGNED).all() and off.params["n_bridged_floating"] == 0
+    with pytest.raises(ValueError, match="float_gap"):
+        segment_trees(pts, pts[:, 2], found, float_gap=-1.0)
 
 
 @pytest.mark.parametrize("bad, match", [
@@ -169,5 +194,5 @@ def test_cut_off_pieces_are_carried_across_gaps_in_a_chain():
     assert (seg.tree_id[n:] == found.stems[0].tree_id).all()
     assert seg.params["n_bridged"] > 0
     # with gaps wider than max_gap nothing is carried, and the rest is reported
-    tight = segment_trees(pts, pts[:, 2], found, max_gap=0.3)
+    tight = segment_trees(pts, pts[:, 2], found, max_gap=0.3, float_gap=0.0)
     assert (tight.tree_id[n:] == UNASSIGNED).all()

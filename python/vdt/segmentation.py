@@ -307,6 +307,7 @@ def segment_trees(
     leaf_cost: float = 5.0,
     voxel: float = 0.08,
     max_gap: float = 0.5,
+    float_gap: float = 1.5,
     report_height: float = 2.0,
 ) -> Segmentation:
     """Gives every point to a tree by shortest paths from the detected stems.
@@ -318,8 +319,14 @@ def segment_trees(
     it. Cells that no path reaches (occlusion cuts a crown off) are given to
     the nearest reached tree across a gap of at most ``max_gap``, in up to
     :data:`MAX_BRIDGE_ROUNDS` rounds so that a piece cut off from a piece
-    that was itself cut off follows it; the rest
-    stay unassigned, and clusters of them taller than ``report_height`` are
+    that was itself cut off follows it. A cluster still cut off that
+    floats, all of it at least ``report_height`` above the terrain, cannot
+    be a tree standing on the ground: it is a crown top hidden behind the
+    leaves below, and it may then jump up to ``float_gap`` (after the near
+    jumps, so that a nearer part claims it first). On the simulated 20-year
+    rubber plot two tops 0.65 m above the rest of their trees are carried
+    so, and those trees' heights come within 0.2 m. The rest stay
+    unassigned, and clusters of them taller than ``report_height`` are
     reported as possible undetected trees.
 
     Where crowns interlock, the shortest path to the far end of a long
@@ -342,7 +349,12 @@ def segment_trees(
         leaf_cost: Cost per metre of an edge off the wood, relative to one on it (>= 1).
         voxel: Graph cell (m): coarser is faster and bridges more occlusion.
         max_gap: Largest jump (m) from a cut-off cluster to a tree.
-        report_height: Vertical extent (m) of an unassigned cluster worth reporting.
+        float_gap: Largest jump (m) from a cut-off cluster that floats
+            (lowest point at least ``report_height`` above the terrain); no
+            such longer jumps if it is not above ``max_gap``.
+        report_height: Vertical extent (m) of an unassigned cluster worth
+            reporting, and the height above the terrain from which a
+            cut-off cluster floats.
 
     Raises:
         ValueError: Bad shapes, NaN, non-positive sizes, a mask of the wrong length.
@@ -351,6 +363,8 @@ def segment_trees(
     for name, v in (("voxel", voxel), ("max_gap", max_gap)):
         if not (np.isfinite(v) and v > 0):
             raise ValueError(f"{name} must be a positive length in metres, got {v}")
+    if not (np.isfinite(float_gap) and float_gap >= 0):
+        raise ValueError(f"float_gap must be a length in metres >= 0 (0: no longer jumps), got {float_gap}")
     if not (np.isfinite(leaf_cost) and leaf_cost >= 1.0):
         raise ValueError(f"leaf_cost must be a factor of at least 1, got {leaf_cost}")
     is_wood = None
@@ -367,11 +381,11 @@ def segment_trees(
         keep &= ~ex
     tree_id = np.full(len(p), UNASSIGNED, np.int32)
     path_length = np.full(len(p), np.inf)
-    params: dict[str, Any] = dict(voxel=voxel, max_gap=max_gap, report_height=report_height,
+    params: dict[str, Any] = dict(voxel=voxel, max_gap=max_gap, float_gap=float_gap, report_height=report_height,
                                   leaf_cost=leaf_cost if is_wood is not None else None)
     kept = np.flatnonzero(keep)
     if len(kept) == 0 or not stem_list:
-        params.update(n_cells=0, n_bridged=0)
+        params.update(n_cells=0, n_bridged=0, n_bridged_floating=0)
         return Segmentation(tree_id, path_length, _report(p, h, kept, np.zeros(len(kept), bool), voxel,
                                                           report_height), params)
     cells, inverse = voxelise(p[kept], voxel)
@@ -407,42 +421,66 @@ def segment_trees(
         lookup = dict(zip(sc.tolist(), st.tolist()))
         cell_tree[reached] = [lookup[int(v)] for v in sources[reached]]
         cell_dist[reached] = dist[reached]
-    n_bridged = 0
     # crowns cut off by occlusion: hop to the nearest reached cell, whole
-    # clusters at a time so a cluster is not split between trees; in rounds,
-    # as a hidden crown top is often cut off from a part that is itself cut off
+    # clusters at a time so a cluster is not split between trees
     lost = np.flatnonzero(cell_tree == UNASSIGNED)
     if len(lost) == len(cells):  # no stem reached anything: nowhere to carry to
         lost = lost[:0]
     # whole clusters are carried, so the clusters stay those of the first round
     comp_all = csgraph.connected_components(graph[lost][:, lost], directed=False)[1] if len(lost) else lost
+    n_bridged = _bridge(cells, cell_tree, cell_dist, lost, comp_all, max_gap)
+    n_floating = 0
+    if float_gap > max_gap and len(lost):
+        # a cluster that stays off the ground cannot be a tree of its own:
+        # a crown top behind leaves, further from its tree than a gap between
+        # parts; after the near jumps, so that a nearer part claims it first
+        low = np.full(len(cells), np.inf)
+        np.minimum.at(low, inverse, h[kept])
+        bottom = np.full(comp_all.max() + 1, np.inf)
+        np.minimum.at(bottom, comp_all, low[lost])
+        floating = lost[bottom[comp_all] >= report_height]
+        n_floating = _bridge(cells, cell_tree, cell_dist, floating,
+                             comp_all[bottom[comp_all] >= report_height], float_gap)
+        n_bridged += n_floating
+    tree_id[kept] = cell_tree[inverse]
+    path_length[kept] = cell_dist[inverse]
+    params.update(n_cells=int(len(cells)), n_edges=int(len(pairs)), n_bridged=int(n_bridged),
+                  n_bridged_floating=int(n_floating))
+    unassigned_mask = cell_tree[inverse] == UNASSIGNED
+    return Segmentation(tree_id, path_length, _report(p, h, kept, unassigned_mask, voxel, report_height), params)
+
+
+def _bridge(cells: FloatArray, cell_tree: npt.NDArray[np.int32], cell_dist: FloatArray, lost: npt.NDArray[np.intp],
+            comp: npt.NDArray[np.intp], gap: float) -> int:
+    """Carries the still unassigned of the clusters ``comp`` (one label per
+    cell of ``lost``) to the tree of the nearest assigned cell within ``gap``
+    (m), whole clusters at a time, in up to :data:`MAX_BRIDGE_ROUNDS` rounds
+    (a crown top is often cut off from a part that is itself cut off).
+    Updates ``cell_tree`` and ``cell_dist`` in place; returns the cells carried."""
+    n = 0
     for _ in range(MAX_BRIDGE_ROUNDS):
         pending = cell_tree[lost] == UNASSIGNED
         if not pending.any():
             break
-        lost_idx, comp = lost[pending], comp_all[pending]
+        lost_idx, c = lost[pending], comp[pending]
         reached_idx = np.flatnonzero(cell_tree != UNASSIGNED)
-        d, j = cKDTree(cells[reached_idx]).query(cells[lost_idx], distance_upper_bound=max_gap)
-        best = np.full(comp_all.max() + 1, np.inf)
-        np.minimum.at(best, comp, d)
+        d, j = cKDTree(cells[reached_idx]).query(cells[lost_idx], distance_upper_bound=gap)
+        best = np.full(comp.max() + 1, np.inf)
+        np.minimum.at(best, c, d)
         if not np.isfinite(best).any():
             break
         # each cluster's cell nearest to a reached one: first in (cluster, distance) order
-        order = np.lexsort((d, comp))
-        starts = np.r_[0, np.flatnonzero(np.diff(comp[order])) + 1]
+        order = np.lexsort((d, c))
+        starts = np.r_[0, np.flatnonzero(np.diff(c[order])) + 1]
         first = np.full(len(best), -1, np.int64)
-        first[comp[order[starts]]] = order[starts]
-        sel = np.isfinite(best)[comp]
-        k = first[comp[sel]]
+        first[c[order[starts]]] = order[starts]
+        sel = np.isfinite(best)[c]
+        k = first[c[sel]]
         target = reached_idx[j[k]]
         cell_tree[lost_idx[sel]] = cell_tree[target]
         cell_dist[lost_idx[sel]] = cell_dist[target] + d[k]
-        n_bridged += int(sel.sum())
-    tree_id[kept] = cell_tree[inverse]
-    path_length[kept] = cell_dist[inverse]
-    params.update(n_cells=int(len(cells)), n_edges=int(len(pairs)), n_bridged=int(n_bridged))
-    unassigned_mask = cell_tree[inverse] == UNASSIGNED
-    return Segmentation(tree_id, path_length, _report(p, h, kept, unassigned_mask, voxel, report_height), params)
+        n += int(sel.sum())
+    return n
 
 
 def _report(p: FloatArray, h: FloatArray, kept: npt.NDArray[np.intp], unassigned: npt.NDArray[np.bool_],
