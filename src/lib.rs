@@ -1,7 +1,9 @@
 //! `vdt._core`: the Python face of the `vdt` crate. Each file here mirrors a
-//! module of the core (`tape`, `measurement`, `noise`, `geometry`, `scanning`, `woodleaf`, `errors`) and
+//! module of the core (`tape`, `measurement`, `noise`, `ellipse`, `geometry`, `scanning`, `woodleaf`,
+//! `errors`) and
 //! only converts.
 
+mod ellipse;
 mod errors;
 mod geometry;
 mod measurement;
@@ -23,6 +25,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(tape::measure_slices, m)?)?;
     m.add_function(wrap_pyfunction!(tape::default_params, m)?)?;
     m.add_function(wrap_pyfunction!(geometry::convex_hull, m)?)?;
+    m.add_function(wrap_pyfunction!(ellipse::ellipse_foot, m)?)?;
+    m.add_function(wrap_pyfunction!(ellipse::fit_ellipse_geometric, m)?)?;
     m.add_function(wrap_pyfunction!(noise::fit_surfaces, m)?)?;
     m.add_function(wrap_pyfunction!(scanning::scan, m)?)?;
     m.add_function(wrap_pyfunction!(woodleaf::eigen_features, m)?)?;

@@ -438,3 +438,26 @@ def test_auto_fill_takes_a_circle_on_a_short_arc_and_an_ellipse_on_a_long_one():
     g = fill_gaps(long, method="auto")
     assert g.ellipse.method == "geometric"
     assert vdt.measure_slice(long, method="limit", fill_gaps="auto").area == pytest.approx(shape.area, rel=0.02)
+
+
+def test_core_ellipse_functions_refuse_bad_input():
+    from vdt import _core
+
+    u = np.array([0.1, 0.2])
+    with pytest.raises(ValueError, match="a >= b > 0"):
+        _core.ellipse_foot(u, u, 0.1, 0.2)
+    with pytest.raises(ValueError, match="one length"):
+        _core.ellipse_foot(u, u[:1], 0.2, 0.1)
+    with pytest.raises(TypeError, match="float64"):
+        _core.ellipse_foot(u.astype(np.float32), u, 0.2, 0.1)
+    pts = np.ascontiguousarray(ellipse(0.2, 0.1).sample(50, seed=1))
+    with pytest.raises(ValueError, match="unknown loss"):
+        _core.fit_ellipse_geometric(pts, [0.0, 0.0, 0.2, 0.1, 0.0], loss="l2")
+    with pytest.raises(ValueError, match="at least 5 points"):
+        _core.fit_ellipse_geometric(pts[:4], [0.0, 0.0, 0.2, 0.1, 0.0])
+    with pytest.raises(ValueError, match="positive semi-axes"):
+        _core.fit_ellipse_geometric(pts, [0.0, 0.0, -0.2, 0.1, 0.0])
+    (cx, cy, a, b, _), evaluations, converged, _ = _core.fit_ellipse_geometric(pts, [0.01, 0.0, 0.19, 0.11, 0.1])
+    assert converged and evaluations < 100
+    # the samples lie within about 1e-9 m of the curve
+    assert abs(cx) < 1e-8 and abs(cy) < 1e-8 and abs(max(a, b) - 0.2) < 1e-8 and abs(min(a, b) - 0.1) < 1e-8

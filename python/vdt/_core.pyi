@@ -41,6 +41,25 @@ def measure_slices(
 def convex_hull(points: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     """Convex hull of C-contiguous float64 ``(n, 2)`` points, counter-clockwise, ``(h, 2)``."""
 
+def ellipse_foot(
+    u: npt.NDArray[np.float64], v: npt.NDArray[np.float64], a: float, b: float
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Exact closest points of the ellipse ``x²/a² + y²/b² = 1`` (``a >= b > 0``, m)
+    to the points ``(u[i], v[i])`` (C-contiguous 1-D float64, one length):
+    ``(distance, foot_u, foot_v)``. ``ValueError`` for bad semi-axes."""
+
+def fit_ellipse_geometric(
+    points: npt.NDArray[np.float64],
+    start: list[float],
+    *,
+    loss: str = "linear",
+    f_scale: float | None = None,
+) -> tuple[tuple[float, float, float, float, float], int, bool, float]:
+    """Geometric ellipse fit of C-contiguous float64 ``(n, 2)`` points (m) from
+    ``start = [cx, cy, a, b, angle]``: ``((cx, cy, a, b, angle), evaluations,
+    converged, f_scale)``. ``loss`` as in ``scipy.optimize.least_squares``;
+    ``ValueError`` for fewer than 5 points, NaN, a bad start or ``f_scale``."""
+
 def scan(
     vertices: npt.NDArray[np.float64],
     triangles: npt.NDArray[np.uint32],

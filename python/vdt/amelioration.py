@@ -102,13 +102,6 @@ MAX_AXIS_FACTOR = 1.5
 #: tape would derive from the filled slice (only when no detector is given).
 _FILL_ROUNDS = 4
 
-# --- exact distance root finding -----------------------------------------------
-# The safeguarded Halley iteration stops at float64 rounding in 3-5 steps for
-# most points and about 40 for the worst (a root decades from the start, near
-# the major axis); the cap is only a bound.
-_MAX_ITER = 200
-
-
 def _finite_points(xy: Any, minimum: int, what: str) -> FloatArray:
     pts = _as_points(xy)
     if len(pts) < minimum:
@@ -135,96 +128,15 @@ def _foot_local(u: Any, v: Any, a: float, b: float) -> tuple[FloatArray, FloatAr
     """Exact closest point of the axis-aligned ellipse ``x²/a² + y²/b² = 1``
     (``a >= b > 0``) to the points ``(u, v)`` (arrays of any one shape).
 
-    Returns ``(distance, foot_u, foot_v)``, distance unsigned. By symmetry the
-    work is done in the first quadrant. There the closest point is
-    ``(r0 y0 / (s + r0), y1 / (s + 1))`` with ``r0 = (a/b)²`` and ``s`` the
-    unique root, in ``s > -1``, of the Lagrange condition
-    ``G(s) = (r0 z0 / (s + r0))² + (z1 / (s + 1))² - 1`` (``z = y / axes``).
-    ``G`` is convex and decreasing there and ``[z1 - 1, max(0, |(r0 z0, z1)| - 1)]``
-    brackets the root, so Halley's iteration, falling back to geometric
-    bisection of the bracket whenever a step would leave it, always
-    converges; ``t = s + 1`` is the variable iterated. (The formulation in
-    ``s`` is D. Eberly's, *Distance from a Point to an Ellipse, an Ellipsoid,
-    or a Hyperellipsoid*, Geometric Tools, 2013; the iteration here is our
-    own, vectorised over all points at once.)
+    Returns ``(distance, foot_u, foot_v)``, distance unsigned. The root
+    finding (a safeguarded Halley iteration on the Lagrange condition, exact
+    to float64 rounding) runs in the core: ``vdt::ellipse::foot_point``.
     """
     u, v = np.broadcast_arrays(np.asarray(u, dtype=np.float64), np.asarray(v, dtype=np.float64))
     shape = u.shape
-    y0, y1 = np.abs(u).ravel(), np.abs(v).ravel()
-    # Offsets below 1e-100 b change no distance a float64 can hold, but their
-    # squares would underflow in the iteration: they are taken as zero.
-    y0 = np.where(y0 < 1e-100 * b, 0.0, y0)
-    y1 = np.where(y1 < 1e-100 * b, 0.0, y1)
-    x0, x1 = y0.copy(), y1.copy()
-    r0 = (a / b) ** 2
-    rm1 = r0 - 1.0
-
-    # Off the major axis: the general case, solved in place on the points
-    # still iterating (most converge in a handful of steps; the few near the
-    # major axis inside the ellipse, where the root sits decades away from
-    # s = 0, are carried by geometric bisection).
-    idx = np.flatnonzero(y1 > 0.0)
-    z0, z1 = y0[idx] / a, y1[idx] / b
-    n0 = r0 * z0
-    g = z0 * z0 + z1 * z1 - 1.0
-    lo = z1.copy()
-    hi = np.where(g >= 0.0, np.hypot(n0, z1), 1.0)
-    t = np.clip(1.0, lo, hi)  # s = 0: exact on the curve, close to it nearby
-    t_out = t.copy()
-    pos = np.arange(len(idx))
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        for _ in range(_MAX_ITER):
-            d0 = t + rm1
-            q0 = n0 / d0
-            q1 = z1 / t
-            q0 *= q0
-            q1 *= q1
-            G = q0 + q1 - 1.0
-            dG = -2.0 * (q0 / d0 + q1 / t)
-            d2G = 6.0 * (q0 / (d0 * d0) + q1 / (t * t))
-            np.copyto(lo, t, where=G > 0.0)
-            np.copyto(hi, t, where=G < 0.0)
-            # Halley's step (cubic convergence: 3-4 steps for most points);
-            # outside the bracket it falls back to geometric bisection, which
-            # crosses the decades to a root hugging the pole at t = 0.
-            tn = t - 2.0 * G * dG / (2.0 * dG * dG - G * d2G)
-            bad = ~((tn >= lo) & (tn <= hi))
-            if bad.any():
-                np.copyto(tn, np.sqrt(lo * hi), where=bad)
-            exact = G == 0.0
-            np.copyto(tn, t, where=exact)
-            # A step below 1e-10 t leaves an error near 1e-30 t after a
-            # cubically converging step; a bisection step that small means
-            # the bracket itself is that small.
-            done = exact | (np.abs(tn - t) <= 1e-10 * t)
-            t = tn
-            n_done = int(np.count_nonzero(done))
-            if n_done == len(pos):
-                t_out[pos] = t
-                break
-            # Compact only when it pays: gathers cost as much as the arithmetic.
-            if n_done > len(pos) // 4:
-                t_out[pos[done]] = t[done]
-                keep = ~done
-                pos, t, n0, z1, lo, hi = pos[keep], t[keep], n0[keep], z1[keep], lo[keep], hi[keep]
-        else:
-            t_out[pos] = t
-    x0[idx] = r0 * y0[idx] / (t_out + rm1)
-    x1[idx] = y1[idx] / t_out
-
-    # On the major axis (y1 == 0) the condition degenerates: the closest
-    # point is off the axis for points inside the evolute's cusp, else the
-    # vertex.
-    ax = np.flatnonzero(y1 == 0.0)
-    if len(ax):
-        denom = a * a - b * b
-        xde = a * y0[ax] / denom if denom > 0.0 else np.full(len(ax), 2.0)
-        cusp = xde < 1.0
-        x0[ax] = np.where(cusp, a * xde, a)
-        x1[ax] = np.where(cusp, b * np.sqrt(np.clip(1.0 - xde * xde, 0.0, None)), 0.0)
-
-    dist = np.hypot(x0 - y0, x1 - y1).reshape(shape)
-    return dist, np.copysign(x0.reshape(shape), u), np.copysign(x1.reshape(shape), v)
+    d, fu, fv = _core.ellipse_foot(np.ascontiguousarray(u.ravel()), np.ascontiguousarray(v.ravel()),
+                                   float(a), float(b))
+    return d.reshape(shape), fu.reshape(shape), fv.reshape(shape)
 
 
 @dataclass(frozen=True)
@@ -497,8 +409,6 @@ def _circle_fit(pts: FloatArray) -> tuple[float, float, float]:
 
 
 def _geometric_fit(pts: FloatArray, loss: str, f_scale: float | None) -> Ellipse:
-    from scipy.optimize import least_squares
-
     m = pts.mean(axis=0)
     local = pts - m  # georeferenced offsets would cost the fit its precision
     start = _direct_fit(local)
@@ -507,53 +417,11 @@ def _geometric_fit(pts: FloatArray, loss: str, f_scale: float | None) -> Ellipse
         # hyperbola): start from the paper's fit instead.
         e0 = _paper_fit(local)
         start = (e0.centre[0], e0.centre[1], e0.a, e0.b, e0.angle)
-
-    def foot(p: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
-        cx, cy, a, b, th = p
-        c, s = math.cos(th), math.sin(th)
-        dx, dy = local[:, 0] - cx, local[:, 1] - cy
-        u, v = c * dx + s * dy, -s * dx + c * dy
-        # _foot_local wants a >= b: swap the frame when the solver crosses over.
-        if a >= b:
-            dist, fu, fv = _foot_local(u, v, a, b)
-        else:
-            dist, fv, fu = _foot_local(v, u, b, a)
-        return dist, u, v, fu, fv
-
-    def residuals(p: FloatArray) -> FloatArray:
-        dist, u, v, _, _ = foot(p)
-        inside = (u / p[2]) ** 2 + (v / p[3]) ** 2 < 1.0
-        return np.where(inside, -dist, dist)
-
-    def jacobian(p: FloatArray) -> FloatArray:
-        # The derivative of the signed distance to a curve with respect to the
-        # curve's parameters is minus the outward normal at the foot point
-        # dotted with the foot point's own derivative (the foot's motion along
-        # the curve does not change the distance to first order).
-        cx, cy, a, b, th = p
-        _, _, _, fu, fv = foot(p)
-        nu, nv = fu / (a * a), fv / (b * b)
-        nn = np.hypot(nu, nv)
-        nn = np.where(nn > 0, nn, 1.0)
-        nu, nv = nu / nn, nv / nn
-        c, s = math.cos(th), math.sin(th)
-        nx, ny = c * nu - s * nv, s * nu + c * nv
-        return np.c_[-nx, -ny, -nu * fu / a, -nv * fv / b, -(nu * -fv + nv * fu)]
-
-    x0 = np.asarray(start, dtype=np.float64)
-    tiny = 1e-9 * max(x0[2], 1e-9)
-    lower = [-np.inf, -np.inf, tiny, tiny, -np.inf]
-    upper = [np.inf] * 5
-    x0[2], x0[3] = max(x0[2], 2 * tiny), max(x0[3], 2 * tiny)
-    if loss != "linear" and f_scale is None:
-        r0 = residuals(x0)
-        f_scale = max(1.4826 * float(np.median(np.abs(r0 - np.median(r0)))), 1e-5 * x0[2])
-    sol = least_squares(residuals, x0, jac=jacobian, bounds=(lower, upper), loss=loss,
-                        f_scale=1.0 if f_scale is None else f_scale, x_scale="jac",
-                        xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
-    cx, cy, a, b, th = sol.x
-    if not np.all(np.isfinite(sol.x)):
-        raise ValueError("fit_ellipse: the geometric fit diverged; try method='paper'")
+    try:
+        (cx, cy, a, b, th), _, _, _ = _core.fit_ellipse_geometric(np.ascontiguousarray(local), list(start), loss=loss,
+                                                                  f_scale=f_scale)
+    except ValueError as e:
+        raise ValueError(f"fit_ellipse: {e}") from None
     return _make_ellipse(cx + m[0], cy + m[1], a, b, th, pts, "geometric")
 
 
@@ -592,16 +460,18 @@ def fit_ellipse(
 
     ``method="geometric"``: a direct least-squares ellipse (Fitzgibbon et al.
     1999 in the block form of Halir and Flusser 1998), then the centre, axes
-    and angle refined with ``scipy.optimize.least_squares`` on the exact
-    signed orthogonal distances (analytic Jacobian). ``loss`` other than
-    ``"linear"`` makes it robust to stray points; ``f_scale`` (m) is the
-    residual beyond which points are down-weighted, by default 1.4826 times
-    the median absolute deviation of the starting residuals.
+    and angle refined by Levenberg-Marquardt on the exact signed orthogonal
+    distances (analytic Jacobian), in the core (``vdt::ellipse::fit_geometric``:
+    a few microseconds to a millisecond per slice). ``loss`` other than
+    ``"linear"`` makes it robust to stray points (the losses of
+    ``scipy.optimize.least_squares``, by iterative reweighting); ``f_scale``
+    (m) is the residual beyond which points are down-weighted, by default
+    1.4826 times the median absolute deviation of the starting residuals.
 
     Args:
         xy: Points ``(n, 2)`` in metres, ``n >= 5``.
         method: ``"paper"`` or ``"geometric"``.
-        loss: Loss of the geometric refinement (see ``least_squares``).
+        loss: Loss of the geometric refinement (as in ``scipy.optimize.least_squares``).
         f_scale: Soft threshold of a robust loss (m).
 
     Returns:

@@ -30,6 +30,7 @@
 //! ```
 
 pub mod batch;
+pub mod ellipse;
 pub mod error;
 pub mod geometry;
 pub mod measurement;
