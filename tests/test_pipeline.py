@@ -200,7 +200,11 @@ def test_short_stems_are_rejected_not_trees():
     assert (res.labels["tree_id"][-len(stump):] == 0).all()
 
 
-def test_branches_traced_on_request():
+@pytest.fixture(scope="module")
+def branched_tree():
+    """A 7 m stem of 24 cm with two 2 m branches of 7 cm at 45 degrees,
+    leaving at 4.0 and 4.8 m, on flat ground: the cloud and the branches'
+    heights."""
     import math
 
     rng = np.random.default_rng(3)
@@ -222,7 +226,12 @@ def test_branches_traced_on_request():
         b = tube([0, 0, z], d, 0.035, 2.0, 15000)
         parts.append(b[np.hypot(b[:, 0], b[:, 1]) > 0.12])
         true.append(z)
-    res = vdt.measure_plot(vdt.PointCloud(np.vstack(parts)), progress=False, method="limit", branch_step=0.25)
+    return vdt.PointCloud(np.vstack(parts)), true
+
+
+def test_branches_traced_on_request(branched_tree):
+    cloud, true = branched_tree
+    res = vdt.measure_plot(cloud, progress=False, method="limit", branch_step=0.25)
     br = res.branches.sort_values("z")
     assert len(res.trees) == 1 and len(br) == 2
     assert br["z"].to_numpy() == pytest.approx(true, abs=0.1)
@@ -232,6 +241,27 @@ def test_branches_traced_on_request():
     sec = res.sections
     assert set(sec[sec.kind == "branch"]["branch_id"]) == {1, 2}
     assert (sec[sec.kind == "stem"]["branch_id"] == 0).all()
+
+
+def test_failed_branch_tracing_keeps_the_stem(branched_tree, monkeypatch):
+    cloud, _ = branched_tree
+    plain = vdt.measure_plot(cloud, progress=False, method="limit")
+
+    real = pipeline._trace_branches
+
+    def broken(*args, **kwargs):
+        real(*args, **kwargs)  # its sections and branches are added, then it fails
+        raise RuntimeError("a bug in branch tracing")
+
+    monkeypatch.setattr(pipeline, "_trace_branches", broken)
+    res = vdt.measure_plot(cloud, progress=False, method="limit", branch_step=0.25)
+    row = res.trees.iloc[0]
+    assert row["status"] == "ok" and "branches not traced: RuntimeError: a bug in branch tracing" in row["reason"]
+    assert row["dbh"] == pytest.approx(plain.trees.dbh.iloc[0], abs=1e-9)
+    # the branch sections it had added are gone: the sections are those of a run without tracing
+    assert len(res.branches) == 0 and "branch" not in set(res.sections.kind)
+    assert res.sections.kind.tolist() == plain.sections.kind.tolist()
+    assert res.sections.area.to_numpy() == pytest.approx(plain.sections.area.to_numpy(), abs=1e-12, nan_ok=True)
 
 
 def test_tree_metrics_against_truth(scan, result):

@@ -813,8 +813,14 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
                                         max_misses=2):
             add(tsl, everything, piece, float(tsl.centre[2] - axis.base_z), thickness)
     if branch_step is not None and len(stem_nodes) >= 2:
-        _trace_branches(p, cKDTree(p) if tree_kd is None else tree_kd, wi, stem_nodes, axis.base_z + cb, branch_step,
-                        thickness, add, new_branches, stem.tree_id, axis.base_z)
+        n_stem = len(new_xy)
+        try:
+            _trace_branches(p, cKDTree(p) if tree_kd is None else tree_kd, wi, stem_nodes, axis.base_z + cb, branch_step,
+                            thickness, add, new_branches, stem.tree_id, axis.base_z)
+        except Exception as e:  # the stem is measured without its branches, and says why
+            del new_xy[n_stem:], new_meta[n_stem:], new_members[n_stem:]
+            new_branches.clear()
+            row["reason"] = _join(row["reason"], f"branches not traced: {type(e).__name__}: {e}")
     jobs_xy.extend(new_xy)
     jobs_meta.extend(new_meta)
     members.extend(new_members)
