@@ -35,5 +35,10 @@ def test_demo_measures_a_simulated_plot_and_compares_with_truth(tmp_path, capsys
     assert "10 of 10 trees found, 0 false" in out
     trees = pd.read_csv(tmp_path / "trees.csv")
     assert len(trees) == 10 and trees["dbh"].between(0.05, 0.3).all()
+    # branches are traced: Table 2's branch rows, beside the truth's
+    assert "n_branches" in out and "included_angle_mean" in out
+    # (this sparse scan shows few of them: the default 3 mrad finds most)
+    assert (trees["n_branches"] > 0).sum() >= 5
+    assert trees["included_angle_mean"].dropna().between(25, 55).all()  # the truth's: 38 to 43 degrees
     assert (tmp_path / "demo-plot.png").stat().st_size > 20_000
     assert (tmp_path / "run.json").exists() and (tmp_path / "sections.csv").exists()

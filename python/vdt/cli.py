@@ -166,7 +166,8 @@ def demo(args: argparse.Namespace) -> int:
     scan = scene.scan(resolution=args.resolution * 1e-3, seed=args.seed, threads=args.jobs)
     t1 = time.perf_counter()
     print(f"simulated scan: {len(scan.points):,} points in {t1 - t0:.1f} s")
-    result = measure_plot(scan, jobs=args.jobs, seed=args.seed, progress=not args.quiet)
+    result = measure_plot(scan, jobs=args.jobs, seed=args.seed, progress=not args.quiet,
+                          branch_step=None if args.no_branches else 0.25)
     t2 = time.perf_counter()
     print(f"measured in {t2 - t1:.1f} s (" + ", ".join(f"{k} {v:.1f} s" for k, v in result.timings.items()
                                                       if k != "total") + ")\n")
@@ -200,13 +201,15 @@ def demo(args: argparse.Namespace) -> int:
     print(f"\n{found} of {len(truth)} trees found, {false} false; DBH RMSE {np.sqrt(np.mean(err ** 2)) * 100:.2f} cm "
           f"(circle fit {np.sqrt(np.nanmean((m['dbh_circle'] - m['true_dbh']) ** 2)) * 100:.2f} cm)")
     cols = ["height", "crown_width_ns", "crown_width_ew", "crown_volume", "tilt"]
+    if not args.no_branches:
+        cols += ["n_branches", "branch_length_mean", "included_angle_mean"]
     ours = result.table2()
     from .metrics import plot_summary
 
     theirs = plot_summary(truth, cols)
     print("\nTable 2 (mean ± sd over the trees): vdt | truth")
     for c in cols:
-        print(f"  {c:16s} {ours.loc[c, 'text']:>14s} | {theirs.loc[c, 'text']}")
+        print(f"  {c:19s} {ours.loc[c, 'text']:>14s} | {theirs.loc[c, 'text']}")
     paths = result.write(outdir, points=not args.no_points)
     paths.update(result.export(outdir))
     fig = outdir / "demo-plot.png"
@@ -264,6 +267,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--resolution", type=float, default=3.0, help="scan step, mrad (default 3)")
     p.add_argument("--seed", type=int, default=0, help="seed of the scene, the scan and the tape")
     p.add_argument("--no-points", action="store_true", help="do not write the labelled points")
+    p.add_argument("--no-branches", action="store_true",
+                   help="do not trace first-order branches (a third faster; no branch columns, stems-only skeletons)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     p.add_argument("-j", "--jobs", type=int, default=None, help="threads (default: all cores)")
     p = sub.add_parser("tape-demo", help="measure simulated stem cross-sections of known shape and compare with the truth")
