@@ -161,6 +161,8 @@ def test_bad_inputs_named(tmp_path):
         vdt.measure_plot(42)
     with pytest.raises(ValueError, match="step"):
         vdt.measure_plot(vdt.PointCloud(mm), step=0)
+    with pytest.raises(ValueError, match="float_gap"):
+        vdt.measure_plot(vdt.PointCloud(mm), float_gap=-1.0)
     missing = tmp_path / "nope.laz"
     with pytest.raises((ValueError, FileNotFoundError), match="nope.laz"):
         vdt.measure_plot(missing)

@@ -315,6 +315,7 @@ def measure_plot(
     band: tuple[float, float] = (1.0, 1.6),
     voxel: float = 0.08,
     max_gap: float = 0.5,
+    float_gap: float = 1.5,
     leaf_cost: float = 5.0,
     use_existing_ground: bool | Literal["auto"] = "auto",
     method: Literal["walk", "limit"] = "walk",
@@ -351,6 +352,9 @@ def measure_plot(
         voxel: Graph cell (m) of the tree segmentation.
         max_gap: Widest occlusion gap (m) a crown part cut off from every
             stem is carried across to the nearest tree.
+        float_gap: Widest gap (m) a cut-off crown part that floats (all of it
+            at least 2 m above the terrain, so no tree of its own: a crown top
+            behind leaves) is carried across; 0 for none beyond ``max_gap``.
         leaf_cost: How much dearer a metre of path through leaves is than
             one along wood when points are given to trees
             (:func:`vdt.segmentation.segment_trees`; 1 for plain distance).
@@ -389,12 +393,15 @@ def measure_plot(
                     ("wood_radius", wood_radius)):
         if not (isinstance(v, (int, float, np.number)) and np.isfinite(v) and v > 0):
             raise ValueError(f"{name} must be a positive length in metres, got {v!r}")
+    if not (isinstance(float_gap, (int, float, np.number)) and np.isfinite(float_gap) and float_gap >= 0):
+        raise ValueError(f"float_gap must be a length in metres >= 0 (0: no longer jumps), got {float_gap!r}")
     if jobs is not None and (int(jobs) != jobs or jobs < 1):
         raise ValueError(f"jobs must be a positive number of threads, got {jobs!r}")
     show = sys.stderr.isatty() if progress is None else bool(progress)
     params: dict[str, Any] = dict(step=step, thickness=thickness, max_thickness=max_thickness, dbh_height=dbh_height, band=tuple(band),
                                   min_tree_height=min_tree_height, branch_step=branch_step,
-                                  voxel=voxel, max_gap=max_gap, leaf_cost=leaf_cost, use_existing_ground=use_existing_ground, method=method,
+                                  voxel=voxel, max_gap=max_gap, float_gap=float_gap, leaf_cost=leaf_cost, use_existing_ground=use_existing_ground,
+                                  method=method,
                                   noise=noise, fill_gaps=fill_gaps, wood_radius=wood_radius, jobs=jobs, seed=seed)
     timings: dict[str, float] = {}
     stages = tqdm(total=6, desc="vdt", unit="stage", disable=not show, leave=False)
@@ -455,7 +462,7 @@ def measure_plot(
 
     det = detect_stems(xyz, height, band=band, seed=seed)
     seg = segment_trees(xyz, height, det, exclude=g.ground, wood=path_wood, leaf_cost=leaf_cost, voxel=voxel,
-                        max_gap=max_gap)
+                        max_gap=max_gap, float_gap=float_gap)
     del path_wood
     params["detection"], params["segmentation"] = det.params, seg.params
     stems, tree_of, short = _drop_short(det.stems, seg.tree_id, height, min_tree_height)
