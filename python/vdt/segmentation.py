@@ -438,9 +438,8 @@ def segment_trees(
         np.minimum.at(low, inverse, h[kept])
         bottom = np.full(comp_all.max() + 1, np.inf)
         np.minimum.at(bottom, comp_all, low[lost])
-        floating = lost[bottom[comp_all] >= report_height]
-        n_floating = _bridge(cells, cell_tree, cell_dist, floating,
-                             comp_all[bottom[comp_all] >= report_height], float_gap)
+        floats = bottom[comp_all] >= report_height
+        n_floating = _bridge(cells, cell_tree, cell_dist, lost[floats], comp_all[floats], float_gap)
         n_bridged += n_floating
     tree_id[kept] = cell_tree[inverse]
     path_length[kept] = cell_dist[inverse]

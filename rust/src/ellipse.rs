@@ -28,6 +28,7 @@
 //! ```
 
 use crate::error::{invalid, Result};
+use crate::noise::median;
 
 /// Cap on the root finder's steps. The safeguarded Halley iteration stops at
 /// float64 rounding in 3 to 5 steps for most points and about 40 for the
@@ -388,16 +389,6 @@ pub fn fit_geometric(points: &[[f64; 2]], start: [f64; 5], loss: Loss, f_scale: 
     p[0] += mean[0];
     p[1] += mean[1];
     Ok(EllipseFit { params: p, evaluations, converged, f_scale: f })
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
 }
 
 #[cfg(test)]

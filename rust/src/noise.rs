@@ -382,6 +382,14 @@ fn mul3(m: &[[f64; 3]; 3], v: &[f64; 3]) -> [f64; 3] {
     ]
 }
 
+/// The median of `v` (sorted in place); the mean of the middle two for an
+/// even count.
+pub(crate) fn median(v: &mut [f64]) -> f64 {
+    let n = v.len();
+    v.sort_by(f64::total_cmp);
+    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+}
+
 /// Standard deviation of the values within 3 robust sigmas (MAD) of their
 /// median, rescaled for the clipping: as robust as the MAD, nearly as
 /// efficient as the plain standard deviation.
@@ -389,13 +397,8 @@ pub fn robust_sigma(r: &[f64]) -> f64 {
     if r.is_empty() {
         return 0.0;
     }
-    let median = |v: &mut Vec<f64>| -> f64 {
-        let n = v.len();
-        v.sort_by(|a, b| a.total_cmp(b));
-        if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
-    };
     let med = median(&mut r.to_vec());
-    let mad = 1.4826 * median(&mut r.iter().map(|x| (x - med).abs()).collect());
+    let mad = 1.4826 * median(&mut r.iter().map(|x| (x - med).abs()).collect::<Vec<_>>());
     if mad == 0.0 {
         return 0.0;
     }
