@@ -7,7 +7,14 @@ use vdt::ellipse::{fit_geometric, foot_point, Loss};
 
 use crate::errors::{to_py, wrong_type, wrong_value};
 
-type Feet<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
+type Feet<'py> = (
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+);
+
+/// An ellipse `(cx, cy, a, b, angle)`: centre (m), semi-axes (m), rotation (rad).
+type EllipseParams = (f64, f64, f64, f64, f64);
 
 /// Exact closest points of the axis-aligned ellipse `x²/a² + y²/b² = 1`
 /// (`a >= b > 0`, metres) to the points `(u[i], v[i])` (float64, 1-D,
@@ -27,7 +34,9 @@ pub fn ellipse_foot<'py>(
     };
     let (u, v) = (cast(u, "u")?, cast(v, "v")?);
     if !(a.is_finite() && b.is_finite() && a >= b && b > 0.0) {
-        return Err(wrong_value(format!("an ellipse needs finite semi-axes a >= b > 0, got a={a}, b={b}")));
+        return Err(wrong_value(format!(
+            "an ellipse needs finite semi-axes a >= b > 0, got a={a}, b={b}"
+        )));
     }
     if u.len() != v.len() || !u.is_c_contiguous() || !v.is_c_contiguous() {
         return Err(wrong_value("u and v must be C-contiguous arrays of one length"));
@@ -61,18 +70,25 @@ pub fn fit_ellipse_geometric<'py>(
     start: [f64; 5],
     loss: &str,
     f_scale: Option<f64>,
-) -> PyResult<((f64, f64, f64, f64, f64), usize, bool, f64)> {
+) -> PyResult<(EllipseParams, usize, bool, f64)> {
     let points = points
         .cast::<PyArray2<f64>>()
         .map_err(|_| wrong_type("points must be a C-contiguous float64 array of shape (n, 2)"))?;
     if points.shape()[1] != 2 || !points.is_c_contiguous() {
-        return Err(wrong_type("points must be a C-contiguous float64 array of shape (n, 2)"));
+        return Err(wrong_type(
+            "points must be a C-contiguous float64 array of shape (n, 2)",
+        ));
     }
-    let loss = Loss::from_name(loss)
-        .ok_or_else(|| wrong_value(format!("unknown loss {loss:?}; use linear, soft_l1, huber, cauchy or arctan")))?;
+    let loss = Loss::from_name(loss).ok_or_else(|| {
+        wrong_value(format!(
+            "unknown loss {loss:?}; use linear, soft_l1, huber, cauchy or arctan"
+        ))
+    })?;
     let ro = points.readonly();
     let (pairs, _) = ro.as_slice()?.as_chunks::<2>();
-    let fit = py.detach(|| fit_geometric(pairs, start, loss, f_scale)).map_err(to_py)?;
+    let fit = py
+        .detach(|| fit_geometric(pairs, start, loss, f_scale))
+        .map_err(to_py)?;
     let [cx, cy, a, b, th] = fit.params;
     Ok(((cx, cy, a, b, th), fit.evaluations, fit.converged, fit.f_scale))
 }

@@ -13,10 +13,15 @@ pub fn convex_hull<'py>(py: Python<'py>, points: &Bound<'py, PyAny>) -> PyResult
         .cast::<PyArray2<f64>>()
         .map_err(|_| wrong_type("points must be a C-contiguous float64 array of shape (n, 2)"))?;
     if points.shape()[1] != 2 {
-        return Err(wrong_value(format!("points must have shape (n, 2), got {:?}", points.shape())));
+        return Err(wrong_value(format!(
+            "points must have shape (n, 2), got {:?}",
+            points.shape()
+        )));
     }
     if !points.is_c_contiguous() {
-        return Err(wrong_type("points must be C-contiguous; pass np.ascontiguousarray(points)"));
+        return Err(wrong_type(
+            "points must be C-contiguous; pass np.ascontiguousarray(points)",
+        ));
     }
     let ro = points.readonly();
     let flat = ro.as_slice().map_err(|_| wrong_type("points must be C-contiguous"))?;

@@ -60,7 +60,11 @@ pub fn slice_to_dict<'py>(py: Python<'py>, m: SliceMeasurement) -> PyResult<Boun
         }
     }
     d.set_item("run", run)?;
-    let regions = m.regions.into_iter().map(|r| region(py, r)).collect::<PyResult<Vec<_>>>()?;
+    let regions = m
+        .regions
+        .into_iter()
+        .map(|r| region(py, r))
+        .collect::<PyResult<Vec<_>>>()?;
     d.set_item("regions", regions)?;
     match m.footprint {
         Some(f) => {

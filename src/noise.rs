@@ -24,7 +24,9 @@ pub fn fit_surfaces<'py>(
         .cast::<PyArray2<f64>>()
         .map_err(|_| wrong_type("points must be a C-contiguous float64 array of shape (n, 2)"))?;
     if points.shape()[1] != 2 || !points.is_c_contiguous() {
-        return Err(wrong_type("points must be a C-contiguous float64 array of shape (n, 2)"));
+        return Err(wrong_type(
+            "points must be a C-contiguous float64 array of shape (n, 2)",
+        ));
     }
     let offsets = offsets
         .cast::<PyArray1<i64>>()
@@ -33,7 +35,9 @@ pub fn fit_surfaces<'py>(
     let (pairs, _) = ro.as_slice()?.as_chunks::<2>();
     let oro = offsets.readonly();
     let offs = oro.as_slice()?;
-    if offs.first() != Some(&0) || offs.last().copied() != Some(pairs.len() as i64) || offs.windows(2).any(|w| w[1] < w[0])
+    if offs.first() != Some(&0)
+        || offs.last().copied() != Some(pairs.len() as i64)
+        || offs.windows(2).any(|w| w[1] < w[0])
     {
         return Err(wrong_value("offsets must rise from 0 to the number of points"));
     }

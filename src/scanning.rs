@@ -15,8 +15,8 @@ use crate::errors::{to_py, wrong_type, wrong_value};
 /// `cos_incidence` (N,), `mixed` (N,). Scan `k` uses seed `seed + k`.
 #[pyfunction]
 #[pyo3(signature = (
-    vertices, triangles, origins, *, object = None, step = 1e-3, elevation_min = -0.7853981633974483,
-    elevation_max = 1.5707963267948966, min_range = 0.1, max_range = 100.0, range_sigma = 0.004,
+    vertices, triangles, origins, *, object = None, step = 1e-3, elevation_min = -std::f64::consts::FRAC_PI_4,
+    elevation_max = std::f64::consts::FRAC_PI_2, min_range = 0.1, max_range = 100.0, range_sigma = 0.004,
     angle_sigma = 60e-6, beam_exit_diameter = 0.0045, beam_divergence = 1e-4, mixed_pixels = false,
     seed = 0, threads = 0
 ))]
@@ -75,7 +75,11 @@ pub fn scan<'py>(
             o.iter()
                 .enumerate()
                 .map(|(k, origin)| {
-                    let s = ScanSettings { origin: *origin, seed: seed.wrapping_add(k as u64), ..base.clone() };
+                    let s = ScanSettings {
+                        origin: *origin,
+                        seed: seed.wrapping_add(k as u64),
+                        ..base.clone()
+                    };
                     scan_one(&scene, &s, threads)
                 })
                 .collect()
@@ -106,10 +110,15 @@ fn c_array<'a, 'py, T: numpy::Element>(
         .cast::<PyArray2<T>>()
         .map_err(|_| wrong_type(format!("{name} must be a {dtype} numpy array of shape (n, {cols})")))?;
     if arr.shape()[1] != cols {
-        return Err(wrong_value(format!("{name} must have shape (n, {cols}), got {:?}", arr.shape())));
+        return Err(wrong_value(format!(
+            "{name} must have shape (n, {cols}), got {:?}",
+            arr.shape()
+        )));
     }
     if !arr.is_c_contiguous() {
-        return Err(wrong_type(format!("{name} must be C-contiguous; pass np.ascontiguousarray({name})")));
+        return Err(wrong_type(format!(
+            "{name} must be C-contiguous; pass np.ascontiguousarray({name})"
+        )));
     }
     Ok(arr)
 }

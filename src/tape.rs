@@ -65,7 +65,9 @@ pub fn measure_slices<'py>(
         ));
     }
     let points = points.readonly();
-    let flat = points.as_slice().map_err(|_| wrong_type("points must be C-contiguous"))?;
+    let flat = points
+        .as_slice()
+        .map_err(|_| wrong_type("points must be C-contiguous"))?;
     let (pairs, _) = flat.as_chunks::<2>();
     let offsets = offsets.readonly();
     let offs = offsets
@@ -92,7 +94,13 @@ pub fn measure_slices<'py>(
         ..Default::default()
     };
     let sets = detector_radius.len().max(cell.len()).max(margin.len()).max(1);
-    let at = |v: &[Option<f64>], k: usize| if v.len() <= 1 { v.first().copied().flatten() } else { v[k] };
+    let at = |v: &[Option<f64>], k: usize| {
+        if v.len() <= 1 {
+            v.first().copied().flatten()
+        } else {
+            v[k]
+        }
+    };
     let params: Vec<TapeParams> = (0..sets)
         .map(|k| TapeParams {
             detector_radius: at(&detector_radius, k),
@@ -123,9 +131,11 @@ fn per_slice(name: &str, value: Option<&Bound<'_, PyAny>>, n: usize) -> PyResult
     if let Ok(x) = v.extract::<f64>() {
         return Ok(vec![Some(x)]);
     }
-    let arr = v
-        .cast::<PyArray1<f64>>()
-        .map_err(|_| wrong_type(format!("{name} must be a number, None, or a float64 array with one value per slice")))?;
+    let arr = v.cast::<PyArray1<f64>>().map_err(|_| {
+        wrong_type(format!(
+            "{name} must be a number, None, or a float64 array with one value per slice"
+        ))
+    })?;
     let ro = arr.readonly();
     let vals = ro.as_slice()?;
     if vals.len() != n {
@@ -157,14 +167,25 @@ pub fn default_params<'py>(
     margin: Option<f64>,
 ) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
     let points = points.cast::<PyArray2<f64>>().map_err(|_| {
-        wrong_type(format!("points must be a float64 numpy array of shape (n, 2), got {}", describe(points)))
+        wrong_type(format!(
+            "points must be a float64 numpy array of shape (n, 2), got {}",
+            describe(points)
+        ))
     })?;
     if points.shape()[1] != 2 || !points.is_c_contiguous() {
-        return Err(wrong_type("points must be a C-contiguous float64 array of shape (n, 2)"));
+        return Err(wrong_type(
+            "points must be a C-contiguous float64 array of shape (n, 2)",
+        ));
     }
     let ro = points.readonly();
     let (pairs, _) = ro.as_slice()?.as_chunks::<2>();
-    let params = TapeParams { detector_radius, point_radius, cell, margin, ..Default::default() };
+    let params = TapeParams {
+        detector_radius,
+        point_radius,
+        cell,
+        margin,
+        ..Default::default()
+    };
     let r = py
         .detach(|| vdt::Slice::new(pairs).and_then(|s| params.resolve(&s)))
         .map_err(to_py)?;

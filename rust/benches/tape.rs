@@ -21,7 +21,11 @@ fn main() {
     for (method, count) in [(Method::Limit, 400), (Method::Walk, 40)] {
         let points: Vec<[f64; 2]> = (0..count).flat_map(|_| one.iter().copied()).collect();
         let offsets: Vec<usize> = (0..=count).map(|k| k * n).collect();
-        let params = TapeParams { method, keep_footprint: false, ..Default::default() };
+        let params = TapeParams {
+            method,
+            keep_footprint: false,
+            ..Default::default()
+        };
         for threads in [1, 2] {
             let t0 = Instant::now();
             let out = measure_slices(&points, &offsets, &params, threads).expect("valid batch");

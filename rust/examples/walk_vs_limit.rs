@@ -6,7 +6,13 @@ use std::time::Instant;
 use vdt::{measure_slice, Method, TapeParams, TapeRun};
 
 fn shape(n: usize, f: impl Fn(f64) -> f64) -> Vec<[f64; 2]> {
-    (0..n).map(|i| { let t = i as f64 / n as f64 * std::f64::consts::TAU; let r = f(t); [r * t.cos(), r * t.sin()] }).collect()
+    (0..n)
+        .map(|i| {
+            let t = i as f64 / n as f64 * std::f64::consts::TAU;
+            let r = f(t);
+            [r * t.cos(), r * t.sin()]
+        })
+        .collect()
 }
 
 fn main() {
@@ -20,11 +26,27 @@ fn main() {
     ];
     for (name, xy) in shapes {
         let t0 = Instant::now();
-        let lim = measure_slice(&xy, &TapeParams { method: Method::Limit, ..Default::default() }).unwrap();
+        let lim = measure_slice(
+            &xy,
+            &TapeParams {
+                method: Method::Limit,
+                ..Default::default()
+            },
+        )
+        .unwrap();
         let tl = t0.elapsed().as_secs_f64();
         for seed in 0..3 {
             let t0 = Instant::now();
-            let w = measure_slice(&xy, &TapeParams { seed, tol, window, ..Default::default() }).unwrap();
+            let w = measure_slice(
+                &xy,
+                &TapeParams {
+                    seed,
+                    tol,
+                    window,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
             let tw = t0.elapsed().as_secs_f64();
             let (a, b) = (lim.main().unwrap(), w.main().unwrap());
             let TapeRun::Walk(s) = &w.run else { panic!() };

@@ -58,11 +58,18 @@ pub fn measure_slices_each(
         )));
     }
     if let Some(k) = offsets.windows(2).position(|w| w[1] < w[0]) {
-        return Err(invalid(format!("offsets must not decrease (offset {} > offset {})", k, k + 1)));
+        return Err(invalid(format!(
+            "offsets must not decrease (offset {} > offset {})",
+            k,
+            k + 1
+        )));
     }
     let n = offsets.len() - 1;
     if params.len() != 1 && params.len() != n {
-        return Err(invalid(format!("{} parameter sets for {n} slices; give one, or one per slice", params.len())));
+        return Err(invalid(format!(
+            "{} parameter sets for {n} slices; give one, or one per slice",
+            params.len()
+        )));
     }
     let one = |k: usize| -> Result<SliceMeasurement> {
         let xy = &points[offsets[k]..offsets[k + 1]];

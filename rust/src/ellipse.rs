@@ -157,7 +157,13 @@ impl Loss {
         match self {
             Loss::Linear => z,
             Loss::SoftL1 => 2.0 * ((1.0 + z).sqrt() - 1.0),
-            Loss::Huber => if z <= 1.0 { z } else { 2.0 * z.sqrt() - 1.0 },
+            Loss::Huber => {
+                if z <= 1.0 {
+                    z
+                } else {
+                    2.0 * z.sqrt() - 1.0
+                }
+            }
             Loss::Cauchy => z.ln_1p(),
             Loss::Arctan => z.atan(),
         }
@@ -168,7 +174,13 @@ impl Loss {
         match self {
             Loss::Linear => 1.0,
             Loss::SoftL1 => 1.0 / (1.0 + z).sqrt(),
-            Loss::Huber => if z <= 1.0 { 1.0 } else { 1.0 / z.sqrt() },
+            Loss::Huber => {
+                if z <= 1.0 {
+                    1.0
+                } else {
+                    1.0 / z.sqrt()
+                }
+            }
             Loss::Cauchy => 1.0 / (1.0 + z),
             Loss::Arctan => 1.0 / (1.0 + z * z),
         }
@@ -276,13 +288,20 @@ fn solve5(m: &[[f64; 5]; 5], rhs: &[f64; 5]) -> Option<[f64; 5]> {
 /// non-positive semi-axis in `start` or `f_scale`, or a fit that diverged.
 pub fn fit_geometric(points: &[[f64; 2]], start: [f64; 5], loss: Loss, f_scale: Option<f64>) -> Result<EllipseFit> {
     if points.len() < 5 {
-        return Err(invalid(format!("an ellipse fit needs at least 5 points, got {}", points.len())));
+        return Err(invalid(format!(
+            "an ellipse fit needs at least 5 points, got {}",
+            points.len()
+        )));
     }
     if points.iter().any(|p| !(p[0].is_finite() && p[1].is_finite())) {
-        return Err(invalid("the points hold NaN or inf coordinates; drop them before fitting"));
+        return Err(invalid(
+            "the points hold NaN or inf coordinates; drop them before fitting",
+        ));
     }
     if start.iter().any(|x| !x.is_finite()) || !(start[2] > 0.0 && start[3] > 0.0) {
-        return Err(invalid(format!("the start must be finite with positive semi-axes, got {start:?}")));
+        return Err(invalid(format!(
+            "the start must be finite with positive semi-axes, got {start:?}"
+        )));
     }
     if let Some(f) = f_scale {
         if !(f.is_finite() && f > 0.0) {
@@ -388,7 +407,12 @@ pub fn fit_geometric(points: &[[f64; 2]], start: [f64; 5], loss: Loss, f_scale: 
     }
     p[0] += mean[0];
     p[1] += mean[1];
-    Ok(EllipseFit { params: p, evaluations, converged, f_scale: f })
+    Ok(EllipseFit {
+        params: p,
+        evaluations,
+        converged,
+        f_scale: f,
+    })
 }
 
 #[cfg(test)]
@@ -413,7 +437,15 @@ mod tests {
     #[test]
     fn foot_point_matches_brute_force_and_lies_on_the_curve() {
         let (a, b) = (0.2, 0.07);
-        let pts = [(0.0, 0.0), (0.1, 0.0), (0.19, 1e-9), (0.5, 0.3), (-0.05, 0.02), (0.0, -0.2), (0.15, -0.04)];
+        let pts = [
+            (0.0, 0.0),
+            (0.1, 0.0),
+            (0.19, 1e-9),
+            (0.5, 0.3),
+            (-0.05, 0.02),
+            (0.0, -0.2),
+            (0.15, -0.04),
+        ];
         for &(u, v) in &pts {
             let [d, fu, fv] = foot_point(u, v, a, b);
             assert!((d - brute(u, v, a, b)).abs() < 1e-6, "({u}, {v}): {d}");
@@ -460,7 +492,12 @@ mod tests {
         let plain = fit_geometric(&pts, start, Loss::Linear, None).unwrap();
         let robust = fit_geometric(&pts, start, Loss::SoftL1, Some(0.002)).unwrap();
         let err = |f: &EllipseFit| (f.params[2] - 0.2).abs() + (f.params[3] - 0.1).abs();
-        assert!(err(&robust) < 0.2 * err(&plain), "{:?} {:?}", robust.params, plain.params);
+        assert!(
+            err(&robust) < 0.2 * err(&plain),
+            "{:?} {:?}",
+            robust.params,
+            plain.params
+        );
     }
 
     #[test]

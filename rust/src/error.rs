@@ -31,7 +31,12 @@ impl fmt::Display for VdtError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             VdtError::InvalidInput(msg) => f.write_str(msg),
-            VdtError::RasterTooLarge { cells, cap, cell, extent } => write!(
+            VdtError::RasterTooLarge {
+                cells,
+                cap,
+                cell,
+                extent,
+            } => write!(
                 f,
                 "the slice needs a raster of {cells} cells ({:.3} m x {:.3} m at {:.5} m per cell), \
                  over the cap of {cap} cells; pass a larger `cell`, raise `max_cells`, or split the \

@@ -118,8 +118,16 @@ impl<const D: usize> Grid<D> {
         let largest = (0..D).map(|a| lo[a].abs().max(hi[a].abs())).fold(0.0, f64::max);
         let slack = 1e-6 * bin + 1e-14 * largest;
         let cells: usize = dims.iter().product();
-        let mut g =
-            Grid { sorted: Vec::new(), order: vec![0; pts.len()], lo, bin, slack, dims, stride, start: vec![0; cells + 1] };
+        let mut g = Grid {
+            sorted: Vec::new(),
+            order: vec![0; pts.len()],
+            lo,
+            bin,
+            slack,
+            dims,
+            stride,
+            start: vec![0; cells + 1],
+        };
         let keys: Vec<usize> = pts.iter().map(|p| g.key(&g.cell(p))).collect();
         for &k in &keys {
             g.start[k + 1] += 1;
@@ -208,7 +216,10 @@ impl<const D: usize> Grid<D> {
                         self.scan(base + first, base + last, q, reach, out);
                     }
                 } else {
-                    for i in [c[0].checked_sub(ring), Some(c[0] + ring).filter(|&i| i < self.dims[0])].into_iter().flatten() {
+                    for i in [c[0].checked_sub(ring), Some(c[0] + ring).filter(|&i| i < self.dims[0])]
+                        .into_iter()
+                        .flatten()
+                    {
                         if near(i) {
                             self.scan(base + i, base + i, q, reach, out);
                         }
@@ -250,7 +261,10 @@ impl<const D: usize> Grid<D> {
         if k == 0 || self.sorted.is_empty() {
             return;
         }
-        let mut reach = Reach { r2: radius * radius, kth2: f64::INFINITY };
+        let mut reach = Reach {
+            r2: radius * radius,
+            kth2: f64::INFINITY,
+        };
         let c = self.cell(q);
         let mut ring = 0usize;
         loop {
@@ -387,7 +401,11 @@ fn mul3(m: &[[f64; 3]; 3], v: &[f64; 3]) -> [f64; 3] {
 pub(crate) fn median(v: &mut [f64]) -> f64 {
     let n = v.len();
     v.sort_by(f64::total_cmp);
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
 }
 
 /// Standard deviation of the values within 3 robust sigmas (MAD) of their
@@ -430,7 +448,13 @@ fn neighbours_for(window: f64, n: usize, extent: f64) -> usize {
 pub fn fit_surface(xy: &[[f64; 2]]) -> SurfaceFit {
     let n = xy.len();
     if n < MIN_NEIGHBOURS {
-        return SurfaceFit { points: xy.to_vec(), normals: vec![[0.0; 2]; n], residuals: vec![0.0; n], sigma: 0.0, window: 0.0 };
+        return SurfaceFit {
+            points: xy.to_vec(),
+            normals: vec![[0.0; 2]; n],
+            residuals: vec![0.0; n],
+            sigma: 0.0,
+            window: 0.0,
+        };
     }
     let b = bounding_box(xy);
     let extent = (b[2] - b[0]).max(b[3] - b[1]);
@@ -469,7 +493,11 @@ pub fn fit_surface(xy: &[[f64; 2]]) -> SurfaceFit {
     let sigma = robust_sigma(&residuals);
     let limit = (OUTLIER_SIGMAS * sigma).max(0.25 * window);
     let stray: Vec<bool> = (0..n)
-        .map(|i| !((points[i][0] - xy[i][0]).hypot(points[i][1] - xy[i][1]) <= limit))
+        .map(|i| {
+            // a NaN moves nowhere sensible: stray too
+            let moved = (points[i][0] - xy[i][0]).hypot(points[i][1] - xy[i][1]);
+            moved.is_nan() || moved > limit
+        })
         .collect();
     let regular: Vec<usize> = (0..n).filter(|&i| !stray[i]).collect();
     if !regular.is_empty() && regular.len() < n {
@@ -486,7 +514,13 @@ pub fn fit_surface(xy: &[[f64; 2]]) -> SurfaceFit {
             normals[i] = normals[j];
         }
     }
-    SurfaceFit { points, normals, residuals, sigma, window }
+    SurfaceFit {
+        points,
+        normals,
+        residuals,
+        sigma,
+        window,
+    }
 }
 
 #[cfg(test)]
@@ -518,18 +552,23 @@ mod tests {
     #[test]
     fn grid_neighbours_are_the_nearest() {
         // An uneven cloud: a dense arc and a few far points.
-        let mut pts: Vec<[f64; 2]> = (0..40).map(|i| {
-            let t = i as f64 * 0.11;
-            [0.2 * t.cos(), 0.2 * t.sin()]
-        }).collect();
+        let mut pts: Vec<[f64; 2]> = (0..40)
+            .map(|i| {
+                let t = i as f64 * 0.11;
+                [0.2 * t.cos(), 0.2 * t.sin()]
+            })
+            .collect();
         pts.extend([[0.5, 0.5], [-0.3, 0.1], [0.0, -0.4]]);
         for bin in [0.01, 0.05, 0.2, 1.0] {
             let grid = Grid::new(&pts, bin);
             let mut nb = Vec::new();
             for (i, q) in pts.iter().enumerate() {
                 grid.nearest(q, 12, &mut nb);
-                let mut brute: Vec<(f64, usize)> =
-                    pts.iter().enumerate().map(|(n, p)| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2), n)).collect();
+                let mut brute: Vec<(f64, usize)> = pts
+                    .iter()
+                    .enumerate()
+                    .map(|(n, p)| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2), n))
+                    .collect();
                 brute.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
                 brute.truncate(12);
                 assert_eq!(nb, brute, "point {i}, bin {bin}");

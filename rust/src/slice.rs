@@ -71,7 +71,9 @@ impl Slice {
             )));
         }
         if w.max(h) <= 0.0 {
-            return Err(invalid("all points of the slice lie on one spot; a cross-section needs points around it"));
+            return Err(invalid(
+                "all points of the slice lie on one spot; a cross-section needs points around it",
+            ));
         }
         let offset = [(b[0] + b[2]) * 0.5, (b[1] + b[3]) * 0.5];
         let points = xy.iter().map(|p| [p[0] - offset[0], p[1] - offset[1]]).collect();

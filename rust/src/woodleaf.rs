@@ -70,13 +70,20 @@ pub fn eigen_features(points: &[[f64; 3]], radius: f64, k: usize, threads: usize
     let shapes = per_point(points.len(), threads, |nb, i| {
         grid.neighbours_within(&points[i], k, radius, nb);
         shape(points, nb).ok_or_else(|| {
-            VdtError::Internal(format!("the covariance of the neighbours of point {i} has no eigen decomposition"))
+            VdtError::Internal(format!(
+                "the covariance of the neighbours of point {i} has no eigen decomposition"
+            ))
         })
     })?
     .into_iter()
     .collect::<Result<Vec<_>>>()?;
     let column = |c: usize| shapes.iter().map(|s| s[c]).collect();
-    Ok(Features { linearity: column(0), planarity: column(1), scattering: column(2), verticality: column(3) })
+    Ok(Features {
+        linearity: column(0),
+        planarity: column(1),
+        scattering: column(2),
+        verticality: column(3),
+    })
 }
 
 /// Replaces each point's label, `rounds` times, by the majority of the labels
@@ -102,7 +109,11 @@ pub fn majority_vote(
 ) -> Result<Vec<bool>> {
     check(points, radius, k)?;
     if labels.len() != points.len() {
-        return Err(invalid(format!("{} labels for {} points; give one label per point", labels.len(), points.len())));
+        return Err(invalid(format!(
+            "{} labels for {} points; give one label per point",
+            labels.len(),
+            points.len()
+        )));
     }
     let mut lab = labels.to_vec();
     if rounds == 0 || points.is_empty() {
@@ -135,7 +146,9 @@ fn check(points: &[[f64; 3]], radius: f64, k: usize) -> Result<()> {
         )));
     }
     if radius.is_nan() || radius <= 0.0 {
-        return Err(invalid(format!("radius must be a positive length in metres (or infinity), got {radius}")));
+        return Err(invalid(format!(
+            "radius must be a positive length in metres (or infinity), got {radius}"
+        )));
     }
     if k == 0 {
         return Err(invalid("k must be at least 1 neighbour"));
@@ -192,7 +205,13 @@ fn per_point<T: Send>(
         .num_threads(threads)
         .build()
         .map_err(|e| VdtError::Internal(format!("cannot start {threads} threads: {e}")))?;
-    Ok(pool.install(|| (0..n).into_par_iter().with_min_len(256).map_init(Vec::new, |nb, i| f(nb, i)).collect()))
+    Ok(pool.install(|| {
+        (0..n)
+            .into_par_iter()
+            .with_min_len(256)
+            .map_init(Vec::new, |nb, i| f(nb, i))
+            .collect()
+    }))
 }
 
 /// The features of the neighbourhood `nb` (indices into `points`); `None` if
@@ -230,7 +249,12 @@ fn shape(points: &[[f64; 3]], nb: &[(f64, usize)]) -> Option<[f64; 4]> {
     if l1.is_nan() || l1 <= 0.0 {
         return Some(NO_SHAPE);
     }
-    Some([(l1 - l2) / l1, (l2 - l3) / l1, l3 / l1, eig.eigenvectors[(2, by_size[0])].abs()])
+    Some([
+        (l1 - l2) / l1,
+        (l2 - l3) / l1,
+        l3 / l1,
+        eig.eigenvectors[(2, by_size[0])].abs(),
+    ])
 }
 
 #[cfg(test)]
@@ -241,7 +265,10 @@ mod tests {
     struct Lcg(u64);
     impl Lcg {
         fn uniform(&mut self) -> f64 {
-            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (self.0 >> 11) as f64 / (1u64 << 53) as f64
         }
     }
@@ -254,14 +281,21 @@ mod tests {
     fn a_line_is_linear_and_its_direction_sets_verticality() {
         let mut rng = Lcg(1);
         let jitter = |rng: &mut Lcg| 1e-4 * (rng.uniform() - 0.5);
-        let upright: Vec<[f64; 3]> = (0..200).map(|i| [jitter(&mut rng), jitter(&mut rng), i as f64 * 0.005]).collect();
-        let lying: Vec<[f64; 3]> = (0..200).map(|i| [i as f64 * 0.005, jitter(&mut rng), jitter(&mut rng)]).collect();
+        let upright: Vec<[f64; 3]> = (0..200)
+            .map(|i| [jitter(&mut rng), jitter(&mut rng), i as f64 * 0.005])
+            .collect();
+        let lying: Vec<[f64; 3]> = (0..200)
+            .map(|i| [i as f64 * 0.005, jitter(&mut rng), jitter(&mut rng)])
+            .collect();
         for (pts, vertical) in [(upright, true), (lying, false)] {
             let f = eigen_features(&pts, 0.05, 96, 0).unwrap();
             for i in 20..180 {
                 let [lin, pla, sca, ver] = feats(&f, i);
                 assert!(lin > 0.999 && pla < 1e-3 && sca < 1e-3, "{i}: {lin} {pla} {sca}");
-                assert!(if vertical { ver > 0.999 } else { ver < 0.01 }, "{i}: verticality {ver}");
+                assert!(
+                    if vertical { ver > 0.999 } else { ver < 0.01 },
+                    "{i}: verticality {ver}"
+                );
             }
         }
     }
@@ -271,22 +305,30 @@ mod tests {
         // A square lattice 2 cm apart: the neighbourhood of an inner point is
         // a symmetric disc (radius 5.25 spacings, no lattice point on the
         // circle), so l1 = l2 and l3 = 0.
-        let pts: Vec<[f64; 3]> = (0..2500).map(|i| [(i % 50) as f64 * 0.02, (i / 50) as f64 * 0.02, 2.0]).collect();
+        let pts: Vec<[f64; 3]> = (0..2500)
+            .map(|i| [(i % 50) as f64 * 0.02, (i / 50) as f64 * 0.02, 2.0])
+            .collect();
         let f = eigen_features(&pts, 0.105, 96, 0).unwrap();
         for (i, p) in pts.iter().enumerate() {
             if p[0] > 0.11 && p[0] < 0.87 && p[1] > 0.11 && p[1] < 0.87 {
                 let [lin, pla, sca, ver] = feats(&f, i);
-                assert!(pla > 1.0 - 1e-9 && lin < 1e-9 && sca < 1e-12 && ver < 1e-9, "{i}: {:?}", feats(&f, i));
+                assert!(
+                    pla > 1.0 - 1e-9 && lin < 1e-9 && sca < 1e-12 && ver < 1e-9,
+                    "{i}: {:?}",
+                    feats(&f, i)
+                );
             }
         }
         // A long narrow strip (4 cm x 2 m), its length tilted 30 degrees
         // from the vertical: flat, and its main direction leans the same
         // way (to 1e-3: the 96 nearest of a lattice are not quite symmetric).
         let (c, s) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
-        let strip: Vec<[f64; 3]> = (0..1000).map(|i| {
-            let (u, v) = ((i % 5) as f64 * 0.01, (i / 5) as f64 * 0.01);
-            [u, s * v, c * v]
-        }).collect();
+        let strip: Vec<[f64; 3]> = (0..1000)
+            .map(|i| {
+                let (u, v) = ((i % 5) as f64 * 0.01, (i / 5) as f64 * 0.01);
+                [u, s * v, c * v]
+            })
+            .collect();
         let f = eigen_features(&strip, f64::INFINITY, 96, 0).unwrap();
         for i in 400..600 {
             assert!((f.verticality[i] - c).abs() < 1e-3, "{i}: {:?}", feats(&f, i));
@@ -297,9 +339,13 @@ mod tests {
     #[test]
     fn a_blob_is_scattered() {
         let mut rng = Lcg(3);
-        let pts: Vec<[f64; 3]> = (0..4000).map(|_| [rng.uniform(), rng.uniform(), rng.uniform()]).collect();
+        let pts: Vec<[f64; 3]> = (0..4000)
+            .map(|_| [rng.uniform(), rng.uniform(), rng.uniform()])
+            .collect();
         let f = eigen_features(&pts, 0.15, 96, 2).unwrap();
-        let inner: Vec<usize> = (0..pts.len()).filter(|&i| pts[i].iter().all(|&c| c > 0.2 && c < 0.8)).collect();
+        let inner: Vec<usize> = (0..pts.len())
+            .filter(|&i| pts[i].iter().all(|&c| c > 0.2 && c < 0.8))
+            .collect();
         let mean = inner.iter().map(|&i| f.scattering[i]).sum::<f64>() / inner.len() as f64;
         assert!(mean > 0.5, "mean scattering {mean}");
         assert!(inner.iter().all(|&i| f.scattering[i] > 0.25));
@@ -326,7 +372,11 @@ mod tests {
         pts.push([0.0, 100.0, 0.0]);
         let f = eigen_features(&pts, f64::INFINITY, 3, 0).unwrap();
         assert!(f.linearity[5] > 1.0 - 1e-12);
-        assert!(f.linearity[10] > 0.99 && f.scattering[10] < 1e-12, "{:?}", feats(&f, 10));
+        assert!(
+            f.linearity[10] > 0.99 && f.scattering[10] < 1e-12,
+            "{:?}",
+            feats(&f, 10)
+        );
         // With a radius, the far point is alone.
         let f = eigen_features(&pts, 5.0, 3, 0).unwrap();
         assert_eq!(feats(&f, 10), NO_SHAPE);
@@ -335,7 +385,9 @@ mod tests {
     #[test]
     fn results_do_not_depend_on_the_thread_count() {
         let mut rng = Lcg(4);
-        let pts: Vec<[f64; 3]> = (0..5000).map(|_| [rng.uniform(), rng.uniform(), 0.3 * rng.uniform()]).collect();
+        let pts: Vec<[f64; 3]> = (0..5000)
+            .map(|_| [rng.uniform(), rng.uniform(), 0.3 * rng.uniform()])
+            .collect();
         let one = eigen_features(&pts, 0.08, 40, 1).unwrap();
         for threads in [0, 2, 3] {
             assert_eq!(eigen_features(&pts, 0.08, 40, threads).unwrap(), one);
@@ -349,9 +401,16 @@ mod tests {
     fn grid_neighbours_within_a_radius_are_the_nearest() {
         let mut rng = Lcg(5);
         // Uneven: a dense cluster and a sparse spread.
-        let mut pts: Vec<[f64; 3]> = (0..300).map(|_| [0.1 * rng.uniform(), 0.1 * rng.uniform(), 0.1 * rng.uniform()]).collect();
+        let mut pts: Vec<[f64; 3]> = (0..300)
+            .map(|_| [0.1 * rng.uniform(), 0.1 * rng.uniform(), 0.1 * rng.uniform()])
+            .collect();
         pts.extend((0..200).map(|_| [rng.uniform(), 2.0 * rng.uniform(), rng.uniform()]));
-        for (bin, radius, k) in [(0.02, 0.05, 10), (0.3, 0.05, 30), (0.05, f64::INFINITY, 12), (1.0, 0.4, 500)] {
+        for (bin, radius, k) in [
+            (0.02, 0.05, 10),
+            (0.3, 0.05, 30),
+            (0.05, f64::INFINITY, 12),
+            (1.0, 0.4, 500),
+        ] {
             let grid = Grid::new(&pts, bin);
             let mut nb = Vec::new();
             for (i, q) in pts.iter().enumerate() {
@@ -384,8 +443,14 @@ mod tests {
         assert_eq!(&out[11..], &labels[11..]);
         // two points, one vote each: a tie
         let two = [[0.0, 0.0, 0.0], [0.01, 0.0, 0.0]];
-        assert_eq!(majority_vote(&two, &[true, false], 1.0, 96, 3, 0).unwrap(), vec![true, false]);
-        assert_eq!(majority_vote(&two, &[true, false], 1.0, 96, 0, 0).unwrap(), vec![true, false]);
+        assert_eq!(
+            majority_vote(&two, &[true, false], 1.0, 96, 3, 0).unwrap(),
+            vec![true, false]
+        );
+        assert_eq!(
+            majority_vote(&two, &[true, false], 1.0, 96, 0, 0).unwrap(),
+            vec![true, false]
+        );
     }
 
     #[test]
@@ -405,6 +470,9 @@ mod tests {
         ] {
             assert!(matches!(e, VdtError::InvalidInput(_)), "{e:?}");
         }
-        assert!(eigen_features(&bad, 0.1, 10, 0).unwrap_err().to_string().contains("point 1"));
+        assert!(eigen_features(&bad, 0.1, 10, 0)
+            .unwrap_err()
+            .to_string()
+            .contains("point 1"));
     }
 }

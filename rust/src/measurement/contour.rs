@@ -20,7 +20,11 @@ pub fn loops(raster: &Raster, label: &[u32], id: u32, bbox: [usize; 4]) -> Vec<V
         let (fa, fb) = (raster.field[j * nx + i] as f64, raster.field[j2 * nx + i2] as f64);
         let (pa, pb) = (raster.centre(i, j), raster.centre(i2, j2));
         // One side is inside (positive distance), the other touched (<= 0).
-        let t = if fa.is_finite() && fb.is_finite() && fa != fb { (fa / (fa - fb)).clamp(0.0, 1.0) } else { 0.5 };
+        let t = if fa.is_finite() && fb.is_finite() && fa != fb {
+            (fa / (fa - fb)).clamp(0.0, 1.0)
+        } else {
+            0.5
+        };
         [pa[0] + t * (pb[0] - pa[0]), pa[1] + t * (pb[1] - pa[1])]
     };
     let key = |i: usize, j: usize, vertical: bool| ((j * nx + i) as u64) << 1 | vertical as u64;
@@ -94,7 +98,9 @@ pub fn loops(raster: &Raster, label: &[u32], id: u32, bbox: [usize; 4]) -> Vec<V
         while !used[n] {
             used[n] = true;
             poly.push(crossing_at(next[n].0));
-            let Ok(m) = next.binary_search_by_key(&next[n].1, |e| e.0) else { break };
+            let Ok(m) = next.binary_search_by_key(&next[n].1, |e| e.0) else {
+                break;
+            };
             n = m;
         }
         if poly.len() >= 3 {

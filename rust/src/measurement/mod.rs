@@ -139,5 +139,12 @@ pub fn measure_slice(xy: &[[f64; 2]], params: &TapeParams) -> Result<SliceMeasur
         shift(&mut raster.origin);
         raster
     });
-    Ok(SliceMeasurement { params: resolved, regions: found, closed, points_hull_area, run, footprint })
+    Ok(SliceMeasurement {
+        params: resolved,
+        regions: found,
+        closed,
+        points_hull_area,
+        run,
+        footprint,
+    })
 }

@@ -7,5 +7,5 @@
 pub mod scanner;
 pub mod scene;
 
-pub use scanner::{scan, ScanSettings, Returns};
+pub use scanner::{scan, Returns, ScanSettings};
 pub use scene::Scene;

@@ -112,12 +112,21 @@ fn check(s: &ScanSettings) -> Result<()> {
     nonneg("beam_exit_diameter", s.beam_exit_diameter)?;
     nonneg("beam_divergence", s.beam_divergence)?;
     let (e0, e1) = s.elevation_range;
-    if !(e0.is_finite() && e1.is_finite() && e0 < e1 && e0 >= -std::f64::consts::FRAC_PI_2 && e1 <= std::f64::consts::FRAC_PI_2) {
-        return Err(invalid(format!("elevation_range must satisfy -pi/2 <= low < high <= pi/2, got ({e0}, {e1})")));
+    if !(e0.is_finite()
+        && e1.is_finite()
+        && e0 < e1
+        && e0 >= -std::f64::consts::FRAC_PI_2
+        && e1 <= std::f64::consts::FRAC_PI_2)
+    {
+        return Err(invalid(format!(
+            "elevation_range must satisfy -pi/2 <= low < high <= pi/2, got ({e0}, {e1})"
+        )));
     }
     let (r0, r1) = s.range_limits;
     if !(r0.is_finite() && r1.is_finite() && r0 >= 0.0 && r0 < r1) {
-        return Err(invalid(format!("range_limits must satisfy 0 <= near < far, got ({r0}, {r1})")));
+        return Err(invalid(format!(
+            "range_limits must satisfy 0 <= near < far, got ({r0}, {r1})"
+        )));
     }
     if !s.origin.iter().all(|c| c.is_finite()) {
         return Err(invalid(format!("scanner origin is not finite: {:?}", s.origin)));
@@ -151,7 +160,11 @@ pub fn scan(scene: &Scene, s: &ScanSettings, threads: usize) -> Result<Returns> 
     let az_step = std::f64::consts::TAU / n_az as f64;
     let (e0, e1) = s.elevation_range;
     let n_el = ((e1 - e0) / s.step).floor() as usize + 1;
-    let o = [s.origin[0] - scene.offset[0], s.origin[1] - scene.offset[1], s.origin[2] - scene.offset[2]];
+    let o = [
+        s.origin[0] - scene.offset[0],
+        s.origin[1] - scene.offset[1],
+        s.origin[2] - scene.offset[2],
+    ];
     let column = |k: usize| -> Vec<Pulse> {
         let mut rng = Pcg64Mcg::seed_from_u64(s.seed ^ (k as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
         let mut uni = move || (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
@@ -160,7 +173,10 @@ pub fn scan(scene: &Scene, s: &ScanSettings, threads: usize) -> Result<Returns> 
         for l in 0..n_el {
             let el0 = e0 + l as f64 * s.step;
             let (az, el) = if s.angle_sigma > 0.0 {
-                (az0 + s.angle_sigma * gauss(&mut uni), el0 + s.angle_sigma * gauss(&mut uni))
+                (
+                    az0 + s.angle_sigma * gauss(&mut uni),
+                    el0 + s.angle_sigma * gauss(&mut uni),
+                )
             } else {
                 (az0, el0)
             };
@@ -181,7 +197,9 @@ pub fn scan(scene: &Scene, s: &ScanSettings, threads: usize) -> Result<Returns> 
             } else {
                 first.map(|a| (a.0, a.1, a.2, false))
             };
-            let Some((true_range, triangle, cos, mixed)) = hit else { continue };
+            let Some((true_range, triangle, cos, mixed)) = hit else {
+                continue;
+            };
             if true_range < s.range_limits.0 || true_range > s.range_limits.1 {
                 continue;
             }
@@ -252,7 +270,11 @@ fn trace_in_beam(
     uni: &mut dyn FnMut() -> f64,
 ) -> Option<(f64, u32, f32)> {
     // Two unit vectors across the beam.
-    let a = if d[2].abs() < 0.9 { [0.0, 0.0, 1.0] } else { [1.0, 0.0, 0.0] };
+    let a = if d[2].abs() < 0.9 {
+        [0.0, 0.0, 1.0]
+    } else {
+        [1.0, 0.0, 0.0]
+    };
     let u = normalise(cross(d, a));
     let v = cross(d, u);
     let disc = |uni: &mut dyn FnMut() -> f64| {
@@ -264,7 +286,11 @@ fn trace_in_beam(
     let (qx, qy) = disc(uni);
     let ro = s.beam_exit_diameter * 0.5;
     let ra = s.beam_divergence * 0.5;
-    let origin = [o[0] + ro * (px * u[0] + py * v[0]), o[1] + ro * (px * u[1] + py * v[1]), o[2] + ro * (px * u[2] + py * v[2])];
+    let origin = [
+        o[0] + ro * (px * u[0] + py * v[0]),
+        o[1] + ro * (px * u[1] + py * v[1]),
+        o[2] + ro * (px * u[2] + py * v[2]),
+    ];
     let dir = normalise([
         d[0] + ra * (qx * u[0] + qy * v[0]),
         d[1] + ra * (qx * u[1] + qy * v[1]),
@@ -274,14 +300,19 @@ fn trace_in_beam(
         Vector::new(origin[0] as f32, origin[1] as f32, origin[2] as f32),
         Vector::new(dir[0] as f32, dir[1] as f32, dir[2] as f32),
     );
-    let (tri, hit) = CompositeShapeRef(&scene.mesh).cast_local_ray_and_get_normal(&ray, s.range_limits.1 as f32, true)?;
+    let (tri, hit) =
+        CompositeShapeRef(&scene.mesh).cast_local_ray_and_get_normal(&ray, s.range_limits.1 as f32, true)?;
     let n = hit.normal;
     let cos = (n.x * ray.dir.x + n.y * ray.dir.y + n.z * ray.dir.z).abs();
     Some((hit.time_of_impact as f64, tri, cos))
 }
 
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 
 fn normalise(a: [f64; 3]) -> [f64; 3] {

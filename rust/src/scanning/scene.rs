@@ -64,10 +64,21 @@ impl Scene {
         let offset = [(lo[0] + hi[0]) * 0.5, (lo[1] + hi[1]) * 0.5, (lo[2] + hi[2]) * 0.5];
         let verts: Vec<Vector> = vertices
             .iter()
-            .map(|v| Vector::new((v[0] - offset[0]) as f32, (v[1] - offset[1]) as f32, (v[2] - offset[2]) as f32))
+            .map(|v| {
+                Vector::new(
+                    (v[0] - offset[0]) as f32,
+                    (v[1] - offset[1]) as f32,
+                    (v[2] - offset[2]) as f32,
+                )
+            })
             .collect();
         let mesh = TriMesh::new(verts, triangles.to_vec())
             .map_err(|e| invalid(format!("the scene mesh is not valid: {e:?}")))?;
-        Ok(Scene { mesh, offset, n_triangles: triangles.len(), object })
+        Ok(Scene {
+            mesh,
+            offset,
+            n_triangles: triangles.len(),
+            object,
+        })
     }
 }

@@ -43,6 +43,8 @@ pub fn run(slice: &Slice, params: &Resolved, raster: &mut Raster) -> Result<Limi
     for (k, p) in slice.points.iter().enumerate() {
         let (ilo, ihi, jlo, jhi) = cell_window(raster, *p, scan);
         let k = k as u32;
+        // j picks the row of `near` as well as `ys`; the index loop measured faster than a zip here
+        #[allow(clippy::needless_range_loop)]
         for j in jlo..=jhi {
             let dy2 = (ys[j] - p[1]) * (ys[j] - p[1]);
             let cells = j * nx + ilo..=j * nx + ihi;
@@ -90,7 +92,11 @@ pub fn run(slice: &Slice, params: &Resolved, raster: &mut Raster) -> Result<Limi
     let right = xs.partition_point(|&x| x <= inner[2]).max(left);
     for (j, &y) in ys.iter().enumerate() {
         // A row through the box leaves it only at its two ends.
-        let cols = if y >= inner[1] && y <= inner[3] { (0..left).chain(right..nx) } else { (0..nx).chain(nx..nx) };
+        let cols = if y >= inner[1] && y <= inner[3] {
+            (0..left).chain(right..nx)
+        } else {
+            (0..nx).chain(nx..nx)
+        };
         for i in cols {
             let x = xs[i];
             // Between the detector's reachable box and a wall: the nearest
@@ -118,7 +124,10 @@ pub fn run(slice: &Slice, params: &Resolved, raster: &mut Raster) -> Result<Limi
             let p = [xs[i], ys[j]];
             let o = slice.points[n as usize];
             let d = (o[0] - p[0]).hypot(o[1] - p[1]);
-            let wall_clearance = (p[0] - inner[0]).min(inner[2] - p[0]).min(p[1] - inner[1]).min(inner[3] - p[1]);
+            let wall_clearance = (p[0] - inner[0])
+                .min(inner[2] - p[0])
+                .min(p[1] - inner[1])
+                .min(inner[3] - p[1]);
             let t = (d - reach).min(wall_clearance).max(0.0);
             let touch = [p[0] + (o[0] - p[0]) * t / d, p[1] + (o[1] - p[1]) * t / d];
             stamp_disc(raster, &xs, &ys, touch, reach);
@@ -149,7 +158,10 @@ fn fill_spans(free: &[bool], nx: usize, start: usize) -> (Vec<bool>, u64) {
         filled[lo..=hi].iter_mut().for_each(|f| *f = true);
         count += (hi - lo + 1) as u64;
         // One seed per run of unfilled free cells in the rows above and below.
-        let neighbours = [(row > 0).then(|| (lo - nx, hi - nx)), (row + nx < free.len()).then(|| (lo + nx, hi + nx))];
+        let neighbours = [
+            (row > 0).then(|| (lo - nx, hi - nx)),
+            (row + nx < free.len()).then(|| (lo + nx, hi + nx)),
+        ];
         for (a, b) in neighbours.into_iter().flatten() {
             let mut in_run = false;
             for n in a..=b {

@@ -46,13 +46,26 @@ impl Raster {
         let ny = (h / cell).ceil().max(1.0);
         let cells = nx * ny;
         if cells > max_cells as f64 {
-            return Err(VdtError::RasterTooLarge { cells: cells as u64, cap: max_cells, cell, extent: (w, h) });
+            return Err(VdtError::RasterTooLarge {
+                cells: cells as u64,
+                cap: max_cells,
+                cell,
+                extent: (w, h),
+            });
         }
         let (nx, ny) = (nx as usize, ny as usize);
         // Centre the grid on the bounding box so the rounding up is shared by both sides.
-        let origin =
-            [(bbox[0] + bbox[2]) * 0.5 - nx as f64 * cell * 0.5, (bbox[1] + bbox[3]) * 0.5 - ny as f64 * cell * 0.5];
-        Ok(Raster { nx, ny, origin, cell, field: vec![f32::INFINITY; nx * ny] })
+        let origin = [
+            (bbox[0] + bbox[2]) * 0.5 - nx as f64 * cell * 0.5,
+            (bbox[1] + bbox[3]) * 0.5 - ny as f64 * cell * 0.5,
+        ];
+        Ok(Raster {
+            nx,
+            ny,
+            origin,
+            cell,
+            field: vec![f32::INFINITY; nx * ny],
+        })
     }
 
     /// The walls of the virtual space: `[xmin, ymin, xmax, ymax]`, the raster's edges.
@@ -68,7 +81,10 @@ impl Raster {
     /// Centre of cell `(i, j)`.
     #[inline]
     pub fn centre(&self, i: usize, j: usize) -> [f64; 2] {
-        [self.origin[0] + (i as f64 + 0.5) * self.cell, self.origin[1] + (j as f64 + 0.5) * self.cell]
+        [
+            self.origin[0] + (i as f64 + 0.5) * self.cell,
+            self.origin[1] + (j as f64 + 0.5) * self.cell,
+        ]
     }
 
     /// The cell containing `p`, if it lies on the raster.
@@ -233,7 +249,11 @@ impl Segment {
     fn new(a: [f64; 2], b: [f64; 2]) -> Self {
         let d = [b[0] - a[0], b[1] - a[1]];
         let len = (d[0] * d[0] + d[1] * d[1]).sqrt();
-        let u = if len > 0.0 { [d[0] / len, d[1] / len] } else { [0.0, 0.0] };
+        let u = if len > 0.0 {
+            [d[0] / len, d[1] / len]
+        } else {
+            [0.0, 0.0]
+        };
         Segment { a, b, len, u }
     }
 
@@ -286,7 +306,10 @@ impl Segment {
             // The inner band across: the outer one narrowed about its middle
             // (unless the row runs along the segment and the band is all or nothing).
             let across = if across[0].is_finite() {
-                let (mid, half) = ((across[0] + across[1]) * 0.5, (across[1] - across[0]) * 0.5 * (inner / outer));
+                let (mid, half) = (
+                    (across[0] + across[1]) * 0.5,
+                    (across[1] - across[0]) * 0.5 * (inner / outer),
+                );
                 [mid - half, mid + half]
             } else {
                 clip(-uy, py * ux, -inner, inner)
@@ -329,7 +352,11 @@ mod tests {
                 let p = r.centre(i, j);
                 let d = [b[0] - a[0], b[1] - a[1]];
                 let len2 = d[0] * d[0] + d[1] * d[1];
-                let t = if len2 > 0.0 { ((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / len2 } else { 0.0 };
+                let t = if len2 > 0.0 {
+                    ((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / len2
+                } else {
+                    0.0
+                };
                 let t = t.clamp(0.0, 1.0);
                 let dist = ((p[0] - a[0] - t * d[0]).powi(2) + (p[1] - a[1] - t * d[1]).powi(2)).sqrt();
                 let v = r.field[j * r.nx + i];

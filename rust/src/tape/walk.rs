@@ -48,7 +48,12 @@ pub fn release_point(slice: &Slice, params: &Resolved) -> [f64; 2] {
 
 /// Runs the walk on `raster`, which must have been made for this slice.
 pub fn run(slice: &Slice, params: &Resolved, raster: &mut Raster) -> Result<WalkStats> {
-    let world = World::new(&slice.points, params.point_radius, params.detector_radius, raster.bounds());
+    let world = World::new(
+        &slice.points,
+        params.point_radius,
+        params.detector_radius,
+        raster.bounds(),
+    );
     let mut pos = release_point(slice, params);
     if !world.is_free(pos) {
         return Err(VdtError::Internal(format!("release point {pos:?} is not free")));
@@ -64,7 +69,13 @@ pub fn run(slice: &Slice, params: &Resolved, raster: &mut Raster) -> Result<Walk
     raster.stamp(pos, pos, reach, |_| untouched -= 1);
     // history[b % (window + 1)] = untouched cells after bounce b
     let mut history = vec![untouched; window + 1];
-    let mut stats = WalkStats { bounces: 0, point_hits: 0, converged: false, change_rate: 1.0, distance: 0.0 };
+    let mut stats = WalkStats {
+        bounces: 0,
+        point_hits: 0,
+        converged: false,
+        change_rate: 1.0,
+        distance: 0.0,
+    };
     while stats.bounces < params.max_bounces {
         let hit = world.cast(pos, dir);
         let end = [pos[0] + dir[0] * hit.distance, pos[1] + dir[1] * hit.distance];
@@ -77,7 +88,10 @@ pub fn run(slice: &Slice, params: &Resolved, raster: &mut Raster) -> Result<Walk
         }
         let turn = (2.0 * uniform() - 1.0).asin();
         let (s, c) = turn.sin_cos();
-        dir = [c * hit.normal[0] - s * hit.normal[1], s * hit.normal[0] + c * hit.normal[1]];
+        dir = [
+            c * hit.normal[0] - s * hit.normal[1],
+            s * hit.normal[0] + c * hit.normal[1],
+        ];
 
         let slot = (stats.bounces as usize) % (window + 1);
         if stats.bounces as usize >= window {

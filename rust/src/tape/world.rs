@@ -11,8 +11,7 @@
 use rapier2d::parry::query::{DefaultQueryDispatcher, ShapeCastOptions};
 use rapier2d::parry::shape::Ball;
 use rapier2d::prelude::{
-    BroadPhaseBvh, ColliderBuilder, ColliderSet, IntegrationParameters, Pose, QueryFilter,
-    RigidBodySet, Vector,
+    BroadPhaseBvh, ColliderBuilder, ColliderSet, IntegrationParameters, Pose, QueryFilter, RigidBodySet, Vector,
 };
 
 /// What the detector ran into.
@@ -59,7 +58,10 @@ impl World {
         // rapier's tolerances (AABB skins among them) scale with the length
         // unit, which defaults to one metre; millimetre discs need it near
         // their own size or every cast would wade through centimetre-fat boxes.
-        let params = IntegrationParameters { length_unit: detector_radius as f32, ..Default::default() };
+        let params = IntegrationParameters {
+            length_unit: detector_radius as f32,
+            ..Default::default()
+        };
         for (k, p) in points.iter().enumerate() {
             let collider = ColliderBuilder::ball(point_radius as f32)
                 .translation(Vector::new(p[0] as f32, p[1] as f32))
@@ -96,7 +98,10 @@ impl World {
             && p[1] > b[1]
             && p[0] < b[2]
             && p[1] < b[3]
-            && self.points.iter().all(|q| (q[0] - p[0]).hypot(q[1] - p[1]) > self.reach)
+            && self
+                .points
+                .iter()
+                .all(|q| (q[0] - p[0]).hypot(q[1] - p[1]) > self.reach)
     }
 
     /// Flies the detector from `pos` along the unit vector `dir` until it hits
@@ -119,12 +124,9 @@ impl World {
                 wall = (t.max(0.0), normal);
             }
         }
-        let query = self.broad_phase.as_query_pipeline(
-            &self.dispatcher,
-            &self.bodies,
-            &self.colliders,
-            QueryFilter::default(),
-        );
+        let query =
+            self.broad_phase
+                .as_query_pipeline(&self.dispatcher, &self.bodies, &self.colliders, QueryFilter::default());
         let options = ShapeCastOptions {
             max_time_of_impact: wall.0 as f32,
             target_distance: 0.0,
@@ -140,7 +142,11 @@ impl World {
                 return hit;
             }
         }
-        Hit { distance: wall.0, normal: wall.1, obstacle: Obstacle::Wall }
+        Hit {
+            distance: wall.0,
+            normal: wall.1,
+            obstacle: Obstacle::Wall,
+        }
     }
 
     /// Exact contact of the detector flying from `pos` along `dir` with point
@@ -158,6 +164,10 @@ impl World {
         let at = [pos[0] + t * dir[0], pos[1] + t * dir[1]];
         let (nx, ny) = (at[0] - p[0], at[1] - p[1]);
         let n = nx.hypot(ny);
-        Hit { distance: t, normal: [nx / n, ny / n], obstacle: Obstacle::Point(k) }
+        Hit {
+            distance: t,
+            normal: [nx / n, ny / n],
+            obstacle: Obstacle::Point(k),
+        }
     }
 }
