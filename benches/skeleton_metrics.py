@@ -20,11 +20,16 @@ true one) is compared with its truth:
   nearer origin counts and the other is a false one;
 - stem volume: the skeleton's frusta against the true sections (area x 0.5 m).
 
+Ten trees are few: one tree is 10 % of a plot's shares. ``--seeds N``
+measures each age at N plots (its benchmark seed, then seeds 3, 4, ...)
+and adds a row pooling their trees.
+
 Prints a table and writes ``benches/out/skeleton_metrics.md``. About 6
-minutes on 2 cores::
+minutes on 2 cores, and about 6 more for each further seed::
 
     python benches/skeleton_metrics.py              # all three
     python benches/skeleton_metrics.py rubber-10y   # one
+    python benches/skeleton_metrics.py --seeds 3    # 30 trees per age
 """
 
 from __future__ import annotations
@@ -41,97 +46,133 @@ OUT = ROOT / "benches" / "out"
 MATCH = 0.35
 
 
-def main() -> None:
+#: The plots of the paper's three ages and the seed each is benchmarked at.
+PLOTS = (("rubber-5y", 0), ("rubber-10y", 1), ("rubber-20y", 2))
+
+HEAD = ("| plot | trees found | height within 0.2 m (MAE) | N-S width within 0.3 m (MAE) | "
+        "E-W width within 0.3 m (MAE) | tilt within 1 deg (MAE) | branches found | length within 20 % | "
+        "angle within 5 deg | traced that are true | branch count error | stem volume / truth | time (s) |")
+
+
+def evaluate(preset: str, seed: int) -> dict[str, list[float]]:
+    """One simulated plot measured and compared with its truth: the raw
+    per-tree errors and branch counts, to be pooled over plots by :func:`row`."""
     import vdt
     from vdt.synthetic import plot
 
-    head = ("| plot | trees found | height within 0.2 m (MAE) | N-S width within 0.3 m (MAE) | "
-            "E-W width within 0.3 m (MAE) | tilt within 1 deg (MAE) | branches found | length within 20 % | "
-            "angle within 5 deg | traced that are true | branch count error | stem volume / truth | time (s) |")
-    rows = [head, "|" + " --- |" * 13]
-    print(head, flush=True)
-    plots = (("rubber-5y", 0), ("rubber-10y", 1), ("rubber-20y", 2))
-    only = sys.argv[1:]  # e.g. ``rubber-10y``: just that plot
-    for preset, seed in [p for p in plots if not only or p[0] in only]:
-        scene = plot(preset, seed=seed)
-        scan = scene.scan(seed=seed)
-        t0 = time.perf_counter()
-        res = vdt.measure_plot(scan, progress=False, branch_step=0.25)
-        dt = time.perf_counter() - t0
-        truth, sec = scan.truth.trees, scan.truth.sections
-        t = res.trees
-        # each scanned point's true tree and first-order branch (0 the stem, -1 none)
-        a = scan.points.attributes
-        point_tree = np.asarray(a["tree_id"])
-        point_branch = np.full(len(point_tree), -1, np.int32)
-        for tree in scene.trees:
-            on = point_tree == tree.tree_id
-            point_branch[on] = tree.first_order(np.asarray(a["part_id"])[on])
-        slice_id = res.labels["slice_id"]
-        by_slice = np.argsort(slice_id, kind="stable")
-        bounds = np.searchsorted(slice_id[by_slice], np.arange(int(slice_id.max()) + 2))
-        err: dict[str, list[float]] = {k: [] for k in ("height", "crown_width_ns", "crown_width_ew", "tilt")}
-        vol = []
-        found = 0
-        n_true_b = n_found_b = n_len = n_ang = n_ours_b = 0
-        n_count_err: list[int] = []
-        for _, tr in truth.iterrows():
-            d = np.hypot(t["x"] - tr["x"], t["y"] - tr["y"])
-            if not len(d) or d.min() > 0.3:
+    scene = plot(preset, seed=seed)
+    scan = scene.scan(seed=seed)
+    t0 = time.perf_counter()
+    res = vdt.measure_plot(scan, progress=False, branch_step=0.25)
+    raw: dict[str, list[float]] = {k: [] for k in ("height", "crown_width_ns", "crown_width_ew", "tilt", "volume",
+                                                   "count_error", "length_ok", "angle_ok")}
+    raw.update(time=[time.perf_counter() - t0], n_true_trees=[len(scan.truth.trees)], found=[0], n_true_b=[0],
+               n_found_b=[0], n_ours_b=[0])
+    truth, sec = scan.truth.trees, scan.truth.sections
+    t = res.trees
+    # each scanned point's true tree and first-order branch (0 the stem, -1 none)
+    a = scan.points.attributes
+    point_tree = np.asarray(a["tree_id"])
+    point_branch = np.full(len(point_tree), -1, np.int32)
+    for tree in scene.trees:
+        on = point_tree == tree.tree_id
+        point_branch[on] = tree.first_order(np.asarray(a["part_id"])[on])
+    slice_id = res.labels["slice_id"]
+    by_slice = np.argsort(slice_id, kind="stable")
+    bounds = np.searchsorted(slice_id[by_slice], np.arange(int(slice_id.max()) + 2))
+    for _, tr in truth.iterrows():
+        d = np.hypot(t["x"] - tr["x"], t["y"] - tr["y"])
+        if not len(d) or d.min() > 0.3:
+            continue
+        raw["found"][0] += 1
+        got = t.loc[d.idxmin()]
+        for k in ("height", "crown_width_ns", "crown_width_ew", "tilt"):
+            raw[k].append(abs(float(got[k]) - float(tr[k])))
+        ts = sec[(sec.tree_id == tr["tree_id"]) & (sec.kind == "stem")]
+        raw["volume"].append(float(got["stem_volume"]) / float((ts["area"] * 0.5).sum()))
+        tb = sec[(sec.tree_id == tr["tree_id"]) & (sec.kind == "branch_base")].reset_index(drop=True)
+        fb = res.branches[res.branches.tree_id == got["tree_id"]].reset_index(drop=True)
+        raw["n_true_b"][0] += len(tb)
+        raw["n_ours_b"][0] += len(fb)
+        raw["count_error"].append(abs(len(fb) - len(tb)))
+        if not len(fb) or not len(tb):
+            continue
+        # which true branch each traced one followed: the most common
+        # (tree, first-order branch) among the points of its slices
+        part_of = {int(p): i for i, p in enumerate(tb["part_id"])}
+        ident = np.full(len(fb), -1)
+        sections = res.sections[res.sections.tree_id == got["tree_id"]]
+        for j, b in fb.iterrows():
+            ids = sections.loc[sections.branch_id == b["branch_id"], "section_id"].to_numpy()
+            pts = np.concatenate([by_slice[bounds[k]:bounds[k + 1]] for k in ids]) if len(ids) else np.zeros(0, int)
+            pts = pts[point_branch[pts] >= 0]
+            if len(pts):
+                pairs, counts = np.unique(np.c_[point_tree[pts], point_branch[pts]], axis=0, return_counts=True)
+                tree_k, branch_k = pairs[counts.argmax()]
+                if tree_k == tr["tree_id"] and branch_k in part_of:
+                    ident[j] = part_of[int(branch_k)]
+        # origins: where each branch's axis meets the stem's (a traced
+        # branch's x, y, z; the truth's base section centre less its arc
+        # length s along the tangent)
+        true_origin = tb[["x", "y", "z"]].to_numpy() - tb[["s"]].to_numpy() * tb[["tx", "ty", "tz"]].to_numpy()
+        ours = fb[["x", "y", "z"]].to_numpy()
+        for i in range(len(tb)):
+            cand = np.flatnonzero(ident == i)
+            dist = np.linalg.norm(ours[cand] - true_origin[i], axis=1)
+            if not len(cand) or dist.min() > MATCH:
                 continue
-            found += 1
-            got = t.loc[d.idxmin()]
-            for k in err:
-                err[k].append(abs(float(got[k]) - float(tr[k])))
-            ts = sec[(sec.tree_id == tr["tree_id"]) & (sec.kind == "stem")]
-            vol.append(float(got["stem_volume"]) / float((ts["area"] * 0.5).sum()))
-            tb = sec[(sec.tree_id == tr["tree_id"]) & (sec.kind == "branch_base")].reset_index(drop=True)
-            fb = res.branches[res.branches.tree_id == got["tree_id"]].reset_index(drop=True)
-            n_true_b += len(tb)
-            n_ours_b += len(fb)
-            n_count_err.append(abs(len(fb) - len(tb)))
-            if not len(fb) or not len(tb):
-                continue
-            # which true branch each traced one followed: the most common
-            # (tree, first-order branch) among the points of its slices
-            part_of = {int(p): i for i, p in enumerate(tb["part_id"])}
-            ident = np.full(len(fb), -1)
-            sections = res.sections[res.sections.tree_id == got["tree_id"]]
-            for j, b in fb.iterrows():
-                ids = sections.loc[sections.branch_id == b["branch_id"], "section_id"].to_numpy()
-                pts = np.concatenate([by_slice[bounds[k]:bounds[k + 1]] for k in ids]) if len(ids) else np.zeros(0, int)
-                pts = pts[point_branch[pts] >= 0]
-                if len(pts):
-                    pairs, counts = np.unique(np.c_[point_tree[pts], point_branch[pts]], axis=0, return_counts=True)
-                    tree_k, branch_k = pairs[counts.argmax()]
-                    if tree_k == tr["tree_id"] and branch_k in part_of:
-                        ident[j] = part_of[int(branch_k)]
-            # origins: where each branch's axis meets the stem's (a traced
-            # branch's x, y, z; the truth's base section centre less its arc
-            # length s along the tangent)
-            true_origin = tb[["x", "y", "z"]].to_numpy() - tb[["s"]].to_numpy() * tb[["tx", "ty", "tz"]].to_numpy()
-            ours = fb[["x", "y", "z"]].to_numpy()
-            for i in range(len(tb)):
-                cand = np.flatnonzero(ident == i)
-                dist = np.linalg.norm(ours[cand] - true_origin[i], axis=1)
-                if not len(cand) or dist.min() > MATCH:
-                    continue
-                j = cand[dist.argmin()]
-                n_found_b += 1
-                n_len += abs(fb.loc[j, "length"] / tb.loc[i, "length"] - 1) <= 0.2
-                n_ang += abs(fb.loc[j, "included_angle"] - tb.loc[i, "included_angle"]) <= 5.0
+            j = cand[dist.argmin()]
+            raw["n_found_b"][0] += 1
+            raw["length_ok"].append(abs(fb.loc[j, "length"] / tb.loc[i, "length"] - 1) <= 0.2)
+            raw["angle_ok"].append(abs(fb.loc[j, "included_angle"] - tb.loc[i, "included_angle"]) <= 5.0)
+    return raw
 
-        def cell(k: str, tol: float) -> str:
-            e = np.array(err[k])
-            return f"{np.mean(e <= tol):.0%} ({np.mean(e):.2f})" if len(e) else "--"
 
-        pct = lambda a, b: f"{a / b:.0%}" if b else "--"  # noqa: E731
-        rows.append(f"| {preset} seed {seed} | {found}/{len(truth)} | {cell('height', 0.2)} | "
-                    f"{cell('crown_width_ns', 0.3)} | {cell('crown_width_ew', 0.3)} | {cell('tilt', 1.0)} | "
-                    f"{n_found_b}/{n_true_b} ({pct(n_found_b, n_true_b)}) | {pct(n_len, n_found_b)} | "
-                    f"{pct(n_ang, n_found_b)} | {pct(n_found_b, n_ours_b)} | {np.mean(n_count_err):.1f} (mean) | "
-                    f"{np.median(vol):.2f} (median) | {dt:.0f} |")
-        print(rows[-1], flush=True)
+def pool(runs: list[dict[str, list[float]]]) -> dict[str, list[float]]:
+    """The raw lists of several plots joined (counts summed)."""
+    out: dict[str, list[float]] = {}
+    for r in runs:
+        for k, v in r.items():
+            out.setdefault(k, []).extend(v)
+    return out
+
+
+def row(label: str, raw: dict[str, list[float]]) -> str:
+    """One table row from raw (possibly pooled) results."""
+    def cell(k: str, tol: float) -> str:
+        e = np.array(raw[k])
+        return f"{np.mean(e <= tol):.0%} ({np.mean(e):.2f})" if len(e) else "--"
+
+    pct = lambda a, b: f"{a / b:.0%}" if b else "--"  # noqa: E731
+    found, n_true = sum(raw["found"]), sum(raw["n_true_trees"])
+    n_found_b, n_true_b, n_ours_b = sum(raw["n_found_b"]), sum(raw["n_true_b"]), sum(raw["n_ours_b"])
+    return (f"| {label} | {found}/{n_true} | {cell('height', 0.2)} | {cell('crown_width_ns', 0.3)} | "
+            f"{cell('crown_width_ew', 0.3)} | {cell('tilt', 1.0)} | {n_found_b}/{n_true_b} ({pct(n_found_b, n_true_b)}) | "
+            f"{pct(sum(raw['length_ok']), n_found_b)} | {pct(sum(raw['angle_ok']), n_found_b)} | "
+            f"{pct(n_found_b, n_ours_b)} | {np.mean(raw['count_error']):.1f} (mean) | "
+            f"{np.median(raw['volume']):.2f} (median) | {sum(raw['time']):.0f} |")
+
+
+def main() -> None:
+    args = sys.argv[1:]
+    n_seeds = 1
+    if "--seeds" in args:  # e.g. ``--seeds 3``: each age at its seed and at seeds 3, 4, ...
+        k = args.index("--seeds")
+        n_seeds = int(args[k + 1])
+        del args[k:k + 2]
+    only = args  # e.g. ``rubber-10y``: just that age
+    rows = [HEAD, "|" + " --- |" * 13]
+    print(HEAD, flush=True)
+    for preset, seed in [p for p in PLOTS if not only or p[0] in only]:
+        seeds = [seed] + list(range(3, 3 + n_seeds - 1))
+        runs = []
+        for sd in seeds:
+            runs.append(evaluate(preset, sd))
+            rows.append(row(f"{preset} seed {sd}", runs[-1]))
+            print(rows[-1], flush=True)
+        if len(runs) > 1:
+            rows.append(row(f"**{preset}, {len(runs)} seeds**", pool(runs)))
+            print(rows[-1], flush=True)
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / "skeleton_metrics.md").write_text(f"# Skeletons and Table 2 metrics ({time.strftime('%Y-%m-%d')})\n\n"
                                              + "\n".join(rows) + "\n")
