@@ -364,12 +364,13 @@ def measure_plot(
         branch_step: Spacing (m) of slices along first-order branches, which
             are then found where they leave the stem above the crown base
             and followed outwards (:func:`vdt.slicing.branch_seeds`,
-            :func:`vdt.slicing.track`); default None, stems only. On the
-            simulated 5- and 10-year rubber plots 88 and 85 % of branches
-            are found, their angles within 5 degrees for 93 to 95 % and
-            their lengths within 20 % for 79 to 81 %; on the 20-year plot,
-            whose upper stems the crowns below hide, 43 % are found
-            (``benches/RESULTS.md``). A run takes about three times as long.
+            :func:`vdt.slicing.track`); default None, stems only. Over
+            30 simulated rubber trees per age, 83 and 76 % of branches
+            are found at 5 and 10 years, their angles within 5 degrees
+            for 93 and 87 % and their lengths within 20 % for 82 and
+            74 %; at 20 years, whose upper stems the crowns below hide,
+            38 % (``benches/RESULTS.md``). A run takes 1.3 to 1.6 times
+            as long.
         min_tree_height: A detected stem whose tree does not reach this
             height (m) is a stump, post or shrub: it goes to ``rejected``
             (kind ``"short"``) and its points to no tree.
