@@ -196,3 +196,29 @@ def test_cut_off_pieces_are_carried_across_gaps_in_a_chain():
     # with gaps wider than max_gap nothing is carried, and the rest is reported
     tight = segment_trees(pts, pts[:, 2], found, max_gap=0.3, float_gap=0.0)
     assert (tight.tree_id[n:] == UNASSIGNED).all()
+
+
+def test_followed_stems_keep_their_own_above_a_crossing():
+    """Two stems touch at 3 m: A leans at 0.5 (27 degrees), B at -0.1. By
+    shortest paths from the band, everything above the crossing is nearer
+    B's seeds (its climb to the crossing is shorter), so A's upper stem and
+    crown go to B. Followed up slice by slice, each stem keeps its own."""
+    rng = np.random.default_rng(11)
+    a_stem = cylinder(0.0, 0.0, 0.1, 0.0, 6.0, 40000, rng, lean=(0.5, 0.0))
+    b_stem = cylinder(1.8, 0.0, 0.1, 0.0, 6.0, 36000, rng, lean=(-0.1, 0.0))
+    a_crown, b_crown = blob((3.0, 0.0, 6.2), 0.25, 8000, rng), blob((1.2, 0.0, 6.2), 0.25, 8000, rng)
+    pts = np.vstack([a_stem, b_stem, a_crown, b_crown])
+    truth = np.r_[np.full(len(a_stem), 1), np.full(len(b_stem), 2), np.full(len(a_crown), 1), np.full(len(b_crown), 2)]
+    found = detect_stems(pts, pts[:, 2])
+    assert len(found.stems) == 2
+    a_id = min(found.stems, key=lambda s: s.x).tree_id
+    b_id = max(found.stems, key=lambda s: s.x).tree_id
+    upper_a = (truth == 1) & (pts[:, 2] > 4.0)
+    upper_b = (truth == 2) & (pts[:, 2] > 4.0)
+    grown = segment_trees(pts, pts[:, 2], found, follow_stems=False)
+    assert (grown.tree_id[upper_a] == a_id).mean() < 0.2  # what paths from the band alone get wrong
+    followed = segment_trees(pts, pts[:, 2], found)
+    assert (followed.tree_id[upper_a] == a_id).mean() > 0.9
+    assert (followed.tree_id[upper_b] == b_id).mean() > 0.9
+    assert followed.params["follow_stems"] and followed.params["n_followed"] > 0
+    assert grown.params["n_followed"] == 0

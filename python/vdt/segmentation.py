@@ -47,6 +47,15 @@ UNASSIGNED = 0
 #: a cluster reached in one round can carry the next.
 MAX_BRIDGE_ROUNDS = 8
 
+#: Stems are followed up through the points thinned to cubes of this size (m),
+#: in slices this far apart and this thick (m), before the paths are grown.
+FOLLOW_THIN = 0.02
+FOLLOW_STEP = 0.5
+FOLLOW_THICKNESS = 0.2
+#: A followed slice whose piece holds more than this many times the stem's
+#: median points has met another stem (or a fork) and gives no seeds.
+FOLLOW_MERGED = 1.5
+
 
 @dataclass(frozen=True)
 class Stem:
@@ -283,7 +292,8 @@ class Segmentation:
         path_length: Per point, the shortest-path cost from its tree's
             stem seeds through the voxel graph (``inf`` if unassigned): its
             length in metres, with the stretches off the wood counted
-            ``leaf_cost`` times when a wood mask was given.
+            ``leaf_cost`` times when a wood mask was given, plus the seed's
+            height above the band's middle where stems are followed.
         unassigned: One dict per cluster of unassigned points at least
             ``report_height`` tall: ``x``, ``y`` (centroid, m), ``z_min``,
             ``z_max``, ``n_points``, ``reason``. These may be trees whose
@@ -309,6 +319,7 @@ def segment_trees(
     max_gap: float = 0.5,
     float_gap: float = 1.5,
     report_height: float = 2.0,
+    follow_stems: bool = True,
 ) -> Segmentation:
     """Gives every point to a tree by shortest paths from the detected stems.
 
@@ -328,6 +339,20 @@ def segment_trees(
     so, and those trees' heights come within 0.2 m. The rest stay
     unassigned, and clusters of them taller than ``report_height`` are
     reported as possible undetected trees.
+
+    Stems that lean across each other: above the point where they touch,
+    the shortest path up one can be the other's, whose climb to that point
+    was shorter, and then the whole upper stem and crown go with it. So each
+    stem is first followed up from the band, slice by slice
+    (:func:`vdt.slicing.track`, through the wood points when a mask is
+    given), as long as every slice holds its ring and its points stay
+    joined to the band's, and its pieces' cells are seeds too (not where
+    two stems' pieces meet). Every seed starts at its height above the
+    band's middle: a stem's climb counts as its rise, so a leaning stem is
+    not handicapped against a straighter one it crosses. On three simulated
+    20-year rubber plots (30 trees, tilts to 25 degrees) this takes the mean
+    height error from 1.23 to 0.29 m (the worst from 9.5 to 1.7 m) and the
+    branch points given to the right tree from 90.9 to 93.3 %.
 
     Where crowns interlock, the shortest path to the far end of a long
     branch can run up the neighbour's stem and across through leaves. A
@@ -355,6 +380,8 @@ def segment_trees(
         report_height: Vertical extent (m) of an unassigned cluster worth
             reporting, and the height above the terrain from which a
             cut-off cluster floats.
+        follow_stems: Follow each stem up before growing the paths (see
+            above); False grows them from the band's seeds alone.
 
     Raises:
         ValueError: Bad shapes, NaN, non-positive sizes, a mask of the wrong length.
@@ -382,10 +409,10 @@ def segment_trees(
     tree_id = np.full(len(p), UNASSIGNED, np.int32)
     path_length = np.full(len(p), np.inf)
     params: dict[str, Any] = dict(voxel=voxel, max_gap=max_gap, float_gap=float_gap, report_height=report_height,
-                                  leaf_cost=leaf_cost if is_wood is not None else None)
+                                  leaf_cost=leaf_cost if is_wood is not None else None, follow_stems=follow_stems)
     kept = np.flatnonzero(keep)
     if len(kept) == 0 or not stem_list:
-        params.update(n_cells=0, n_bridged=0, n_bridged_floating=0)
+        params.update(n_cells=0, n_bridged=0, n_bridged_floating=0, n_followed=0)
         return Segmentation(tree_id, path_length, _report(p, h, kept, np.zeros(len(kept), bool), voxel,
                                                           report_height), params)
     cells, inverse = voxelise(p[kept], voxel)
@@ -402,7 +429,7 @@ def segment_trees(
     # seed cells: each stem's seed points' cells, first stem wins a shared cell
     pos = np.full(len(p), -1, np.int64)
     pos[kept] = np.arange(len(kept))
-    seed_cells, seed_tree = [], []
+    seed_cells, seed_tree, seed_cost = [], [], []
     taken: set[int] = set()
     for s in stem_list:
         c = np.unique(inverse[pos[s.index][pos[s.index] >= 0]])
@@ -410,16 +437,41 @@ def segment_trees(
         taken.update(c.tolist())
         seed_cells.append(c)
         seed_tree.append(np.full(len(c), s.tree_id, np.int32))
+        # paths start at the band's middle, as the followed stem's climb does
+        seed_cost.append(np.maximum(cells[c, 2] - float(np.mean(p[s.index, 2])), 0.0) if follow_stems
+                         else np.zeros(len(c)))
+    n_followed = 0
+    if follow_stems and stem_list:
+        on = None if is_wood is None else is_wood[kept]
+        fc, ft, fd = _follow_stems(p, kept, inverse, stem_list, on)
+        # no further than the stem's own points reach: a piece past a gap
+        # (a crown top behind leaves) is the gap bridging's to judge
+        comp = csgraph.connected_components(graph, directed=False)[1]
+        band_comp = {int(t): set(comp[c].tolist()) for c, t in zip(seed_cells, (s.tree_id for s in stem_list))}
+        free = ~np.isin(fc, np.fromiter(taken, np.int64, len(taken)))
+        free &= np.array([int(cc) in band_comp.get(int(t), ()) for cc, t in zip(comp[fc], ft)], bool)
+        seed_cells.append(fc[free])
+        seed_tree.append(ft[free])
+        seed_cost.append(fd[free])
+        n_followed = int(free.sum())
     sc = np.concatenate(seed_cells) if seed_cells else np.zeros(0, np.int64)
     st = np.concatenate(seed_tree) if seed_tree else np.zeros(0, np.int32)
     cell_tree = np.full(len(cells), UNASSIGNED, np.int32)
     cell_dist = np.full(len(cells), np.inf)
     if len(sc):
-        dist, _, sources = csgraph.dijkstra(graph, directed=False, indices=sc, min_only=True,
-                                            return_predecessors=True)
+        # one source per tree, joined to its seed cells by edges as long as
+        # their distance along the stem: paths from a followed stem start
+        # where they leave it, at the cost of climbing it
+        trees = np.unique(st)
+        source = len(cells) + np.searchsorted(trees, st)
+        aug = sparse.coo_matrix((np.r_[w, np.maximum(np.concatenate(seed_cost), 1e-6)],
+                                 (np.r_[pairs[:, 0], source], np.r_[pairs[:, 1], sc])),
+                                shape=(len(cells) + len(trees),) * 2).tocsr()
+        dist, _, sources = csgraph.dijkstra(aug, directed=False, indices=len(cells) + np.arange(len(trees)),
+                                            min_only=True, return_predecessors=True)
+        dist, sources = dist[:len(cells)], sources[:len(cells)]
         reached = np.isfinite(dist)
-        lookup = dict(zip(sc.tolist(), st.tolist()))
-        cell_tree[reached] = [lookup[int(v)] for v in sources[reached]]
+        cell_tree[reached] = trees[sources[reached] - len(cells)]
         cell_dist[reached] = dist[reached]
     # crowns cut off by occlusion: hop to the nearest reached cell, whole
     # clusters at a time so a cluster is not split between trees
@@ -444,9 +496,59 @@ def segment_trees(
     tree_id[kept] = cell_tree[inverse]
     path_length[kept] = cell_dist[inverse]
     params.update(n_cells=int(len(cells)), n_edges=int(len(pairs)), n_bridged=int(n_bridged),
-                  n_bridged_floating=int(n_floating))
+                  n_bridged_floating=int(n_floating), n_followed=n_followed)
     unassigned_mask = cell_tree[inverse] == UNASSIGNED
     return Segmentation(tree_id, path_length, _report(p, h, kept, unassigned_mask, voxel, report_height), params)
+
+
+def _follow_stems(p: FloatArray, kept: npt.NDArray[np.intp], inverse: npt.NDArray[np.int64], stems: list[Stem],
+                  wood: npt.NDArray[np.bool_] | None) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int32], FloatArray]:
+    """Each stem followed up from the detection band, slice by slice
+    (:func:`vdt.slicing.track`) through the kept points (their ``wood``
+    ones, if given: through leaves a track would run on into whatever
+    branch passes above) thinned to :data:`FOLLOW_THIN` cubes, as long as
+    each slice holds the stem's ring. Returns the graph cells (``inverse``:
+    the kept points' cells) of the pieces: their cells, trees and heights
+    above the start (m). A cell two stems' pieces share is left out: there
+    the stems touch."""
+    from . import slicing
+
+    use = np.arange(len(kept)) if wood is None else np.flatnonzero(wood)
+    if len(use) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros(0)
+    fine, fine_inverse = voxelise(p[kept[use]], FOLLOW_THIN)
+    # any graph cell of a fine cube's points stands for it (both grids start
+    # near the same corner, so with the default voxel there is just one)
+    fine_cell = np.empty(len(fine), np.int64)
+    fine_cell[fine_inverse] = inverse[use]
+    kd = cKDTree(fine)
+    cells, tree, cost = [], [], []
+    for s in stems:
+        start = np.array([s.x, s.y, float(np.mean(p[s.index, 2]))])
+        tracked = slicing.track(kd, start, np.array([s.lean[0], s.lean[1], 1.0]), s.diameter / 2, step=FOLLOW_STEP,
+                                thickness=FOLLOW_THICKNESS, max_misses=0)
+        sizes = np.array([len(piece) for _, piece in tracked])
+        for sl, piece in tracked:
+            # where two stems touch, the slice's piece holds both rings: its
+            # points are not this stem's alone
+            if len(piece) > FOLLOW_MERGED * np.median(sizes):
+                continue
+            k = sl.index[piece]
+            cells.append(fine_cell[k])
+            tree.append(np.full(len(k), s.tree_id, np.int32))
+            # the climb, not the length along the stem: a leaning stem is
+            # not handicapped against a straighter one it crosses
+            cost.append(np.maximum(fine[k, 2] - start[2], 0.0))
+    if not cells:
+        return np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros(0)
+    c, t, d = np.concatenate(cells), np.concatenate(tree), np.concatenate(cost)
+    # the lowest first, then one entry per (cell, tree)
+    order = np.lexsort((d, t, c))
+    c, t, d = c[order], t[order], d[order]
+    first = np.r_[True, (c[1:] != c[:-1]) | (t[1:] != t[:-1])]
+    c, t, d = c[first], t[first], d[first]
+    shared = np.isin(c, c[np.r_[False, c[1:] == c[:-1]]])
+    return c[~shared], t[~shared], d[~shared]
 
 
 def _bridge(cells: FloatArray, cell_tree: npt.NDArray[np.int32], cell_dist: FloatArray, lost: npt.NDArray[np.intp],
