@@ -55,6 +55,11 @@ FOLLOW_THICKNESS = 0.2
 #: A followed slice whose piece holds more than this many times the stem's
 #: median points has met another stem (or a fork) and gives no seeds.
 FOLLOW_MERGED = 1.5
+#: A followed stem ends where its track leans further than this from the
+#: vertical (degrees): it has turned into a branch.
+FOLLOW_MAX_TILT = 35.0
+#: A stem followed less than this high above the band (m) gives no seeds.
+FOLLOW_MIN_RISE = 3.0
 
 
 @dataclass(frozen=True)
@@ -345,9 +350,11 @@ def segment_trees(
     was shorter, and then the whole upper stem and crown go with it. So each
     stem is first followed up from the band, slice by slice
     (:func:`vdt.slicing.track`, through the wood points when a mask is
-    given), as long as every slice holds its ring and its points stay
-    joined to the band's, and its pieces' cells are seeds too (not where
-    two stems' pieces meet). Every seed starts at its height above the
+    given), as long as every slice holds its ring, its points stay joined
+    to the band's and it keeps within :data:`FOLLOW_MAX_TILT` of the
+    vertical, and the cells of a stem followed at least
+    :data:`FOLLOW_MIN_RISE` up are seeds too (not where two stems' pieces
+    meet). Every seed starts at its height above the
     band's middle: a stem's climb counts as its rise, so a leaning stem is
     not handicapped against a straighter one it crosses. On three simulated
     20-year rubber plots (30 trees, tilts to 25 degrees) this takes the mean
@@ -527,6 +534,17 @@ def _follow_stems(p: FloatArray, kept: npt.NDArray[np.intp], inverse: npt.NDArra
         start = np.array([s.x, s.y, float(np.mean(p[s.index, 2]))])
         tracked = slicing.track(kd, start, np.array([s.lean[0], s.lean[1], 1.0]), s.diameter / 2, step=FOLLOW_STEP,
                                 thickness=FOLLOW_THICKNESS, max_misses=0)
+        # a stem goes up: a track that bends away from the vertical has
+        # left it along a branch (or the detection was a branch), so the
+        # pieces stop there
+        steep = [abs(float(sl.tangent[2])) >= np.cos(np.radians(FOLLOW_MAX_TILT)) for sl, _ in tracked]
+        if not all(steep):
+            tracked = tracked[:steep.index(False)]
+        # a stump, a shrub or a false stem ends soon: it competes as before,
+        # from the band alone (on real clouds, following such stubs kept
+        # low clutter apart as trees of its own)
+        if not tracked or tracked[-1][0].centre[2] - start[2] < FOLLOW_MIN_RISE:
+            continue
         sizes = np.array([len(piece) for _, piece in tracked])
         for sl, piece in tracked:
             # where two stems touch, the slice's piece holds both rings: its
