@@ -467,8 +467,8 @@ def segment_trees(
     cell_dist = np.full(len(cells), np.inf)
     if len(sc):
         # one source per tree, joined to its seed cells by edges as long as
-        # their distance along the stem: paths from a followed stem start
-        # where they leave it, at the cost of climbing it
+        # their rise above the band: paths from a followed stem start where
+        # they leave it, at the cost of climbing it
         trees = np.unique(st)
         source = len(cells) + np.searchsorted(trees, st)
         aug = sparse.coo_matrix((np.r_[w, np.maximum(np.concatenate(seed_cost), 1e-6)],
