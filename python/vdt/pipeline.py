@@ -365,11 +365,11 @@ def measure_plot(
             are then found where they leave the stem above the crown base
             and followed outwards (:func:`vdt.slicing.branch_seeds`,
             :func:`vdt.slicing.track`); default None, stems only. Over
-            30 simulated rubber trees per age, 83 and 76 % of branches
+            30 simulated rubber trees per age, 83 and 78 % of branches
             are found at 5 and 10 years, their angles within 5 degrees
-            for 93 and 87 % and their lengths within 20 % for 82 and
+            for 93 and 87 % and their lengths within 20 % for 84 and
             74 %; at 20 years, whose upper stems the crowns below hide,
-            38 % (``benches/RESULTS.md``). A run takes 1.3 to 1.6 times
+            39 % (``benches/RESULTS.md``). A run takes 1.3 to 1.6 times
             as long.
         min_tree_height: A detected stem whose tree does not reach this
             height (m) is a stump, post or shrub: it goes to ``rejected``
