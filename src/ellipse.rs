@@ -1,10 +1,11 @@
 //! Binding of the core's `ellipse` module: closest points on an ellipse and
 //! the geometric ellipse fit of the amelioration stage.
 
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use vdt::ellipse::{fit_geometric, foot_point, Loss};
 
+use crate::arrays;
 use crate::errors::{to_py, wrong_type, wrong_value};
 
 type Feet<'py> = (
@@ -71,14 +72,7 @@ pub fn fit_ellipse_geometric<'py>(
     loss: &str,
     f_scale: Option<f64>,
 ) -> PyResult<(EllipseParams, usize, bool, f64)> {
-    let points = points
-        .cast::<PyArray2<f64>>()
-        .map_err(|_| wrong_type("points must be a C-contiguous float64 array of shape (n, 2)"))?;
-    if points.shape()[1] != 2 || !points.is_c_contiguous() {
-        return Err(wrong_type(
-            "points must be a C-contiguous float64 array of shape (n, 2)",
-        ));
-    }
+    let points = arrays::points::<2>(points)?;
     let loss = Loss::from_name(loss).ok_or_else(|| {
         wrong_value(format!(
             "unknown loss {loss:?}; use linear, soft_l1, huber, cauchy or arctan"

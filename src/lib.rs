@@ -3,6 +3,7 @@
 //! `errors`) and
 //! only converts.
 
+mod arrays;
 mod ellipse;
 mod errors;
 mod geometry;

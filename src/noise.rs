@@ -1,11 +1,12 @@
 //! Binding of the core's `noise` module: local surface fits of many slices.
 
 use numpy::ndarray::{Array1, Array2};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{IntoPyArray, PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use rayon::prelude::*;
 
+use crate::arrays;
 use crate::errors::{wrong_type, wrong_value};
 
 /// Fits the surface of the slices `points[offsets[k]:offsets[k + 1]]`
@@ -20,14 +21,7 @@ pub fn fit_surfaces<'py>(
     offsets: &Bound<'py, PyAny>,
     threads: usize,
 ) -> PyResult<Bound<'py, PyList>> {
-    let points = points
-        .cast::<PyArray2<f64>>()
-        .map_err(|_| wrong_type("points must be a C-contiguous float64 array of shape (n, 2)"))?;
-    if points.shape()[1] != 2 || !points.is_c_contiguous() {
-        return Err(wrong_type(
-            "points must be a C-contiguous float64 array of shape (n, 2)",
-        ));
-    }
+    let points = arrays::points::<2>(points)?;
     let offsets = offsets
         .cast::<PyArray1<i64>>()
         .map_err(|_| wrong_type("offsets must be an int64 array of shape (n_slices + 1,)"))?;

@@ -2,20 +2,12 @@
 //! a 3D cloud and a neighbour majority vote.
 
 use numpy::ndarray::Array1;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{IntoPyArray, PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+use crate::arrays;
 use crate::errors::{to_py, wrong_type};
-
-fn points_of<'a, 'py>(points: &'a Bound<'py, PyAny>) -> PyResult<&'a Bound<'py, PyArray2<f64>>> {
-    let msg = "points must be a C-contiguous float64 array of shape (n, 3)";
-    let arr = points.cast::<PyArray2<f64>>().map_err(|_| wrong_type(msg))?;
-    if arr.shape()[1] != 3 || !arr.is_c_contiguous() {
-        return Err(wrong_type(msg));
-    }
-    Ok(arr)
-}
 
 /// Eigenvalue features of every point's `k` nearest neighbours nearer than
 /// `radius` (`inf` for plain k nearest neighbours) among `points` (float64
@@ -31,7 +23,7 @@ pub fn eigen_features<'py>(
     k: usize,
     threads: usize,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let points = points_of(points)?;
+    let points = arrays::points::<3>(points)?;
     let ro = points.readonly();
     let (xyz, _) = ro.as_slice()?.as_chunks::<3>();
     let f = py
@@ -59,7 +51,7 @@ pub fn majority_vote<'py>(
     rounds: usize,
     threads: usize,
 ) -> PyResult<Bound<'py, PyArray1<bool>>> {
-    let points = points_of(points)?;
+    let points = arrays::points::<3>(points)?;
     let labels = labels
         .cast::<PyArray1<bool>>()
         .map_err(|_| wrong_type("labels must be a contiguous bool array of shape (n,)"))?;

@@ -438,25 +438,27 @@ def segment_trees(
     pos[kept] = np.arange(len(kept))
     seed_cells, seed_tree, seed_cost = [], [], []
     taken: set[int] = set()
-    for s in stem_list:
+    # where each stem's paths start: the middle of its band's points
+    band_z = [float(np.mean(p[s.index, 2])) for s in stem_list]
+    for s, z0 in zip(stem_list, band_z):
         c = np.unique(inverse[pos[s.index][pos[s.index] >= 0]])
         c = np.array([v for v in c if v not in taken], np.int64)
         taken.update(c.tolist())
         seed_cells.append(c)
         seed_tree.append(np.full(len(c), s.tree_id, np.int32))
         # paths start at the band's middle, as the followed stem's climb does
-        seed_cost.append(np.maximum(cells[c, 2] - float(np.mean(p[s.index, 2])), 0.0) if follow_stems
-                         else np.zeros(len(c)))
+        seed_cost.append(np.maximum(cells[c, 2] - z0, 0.0) if follow_stems else np.zeros(len(c)))
     n_followed = 0
     if follow_stems and stem_list:
         on = None if is_wood is None else is_wood[kept]
-        fc, ft, fd = _follow_stems(p, kept, inverse, stem_list, on)
+        fc, ft, fd = _follow_stems(p, kept, inverse, stem_list, band_z, on)
         # no further than the stem's own points reach: a piece past a gap
         # (a crown top behind leaves) is the gap bridging's to judge
         comp = csgraph.connected_components(graph, directed=False)[1]
-        band_comp = {int(t): set(comp[c].tolist()) for c, t in zip(seed_cells, (s.tree_id for s in stem_list))}
-        free = ~np.isin(fc, np.fromiter(taken, np.int64, len(taken)))
-        free &= np.array([int(cc) in band_comp.get(int(t), ()) for cc, t in zip(comp[fc], ft)], bool)
+        joined = np.zeros(len(fc), bool)
+        for c, s in zip(seed_cells, stem_list):
+            joined |= (ft == s.tree_id) & np.isin(comp[fc], comp[c])
+        free = joined & ~np.isin(fc, np.fromiter(taken, np.int64, len(taken)))
         seed_cells.append(fc[free])
         seed_tree.append(ft[free])
         seed_cost.append(fd[free])
@@ -509,8 +511,9 @@ def segment_trees(
 
 
 def _follow_stems(p: FloatArray, kept: npt.NDArray[np.intp], inverse: npt.NDArray[np.int64], stems: list[Stem],
-                  wood: npt.NDArray[np.bool_] | None) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int32], FloatArray]:
-    """Each stem followed up from the detection band, slice by slice
+                  band_z: list[float], wood: npt.NDArray[np.bool_] | None,
+                  ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int32], FloatArray]:
+    """Each stem followed up from its band's middle (``band_z``), slice by slice
     (:func:`vdt.slicing.track`) through the kept points (their ``wood``
     ones, if given: through leaves a track would run on into whatever
     branch passes above) thinned to :data:`FOLLOW_THIN` cubes, as long as
@@ -530,8 +533,8 @@ def _follow_stems(p: FloatArray, kept: npt.NDArray[np.intp], inverse: npt.NDArra
     fine_cell[fine_inverse] = inverse[use]
     kd = cKDTree(fine)
     cells, tree, cost = [], [], []
-    for s in stems:
-        start = np.array([s.x, s.y, float(np.mean(p[s.index, 2]))])
+    for s, z0 in zip(stems, band_z):
+        start = np.array([s.x, s.y, z0])
         tracked = slicing.track(kd, start, np.array([s.lean[0], s.lean[1], 1.0]), s.diameter / 2, step=FOLLOW_STEP,
                                 thickness=FOLLOW_THICKNESS, max_misses=0)
         # a stem goes up: a track that bends away from the vertical has
