@@ -208,7 +208,8 @@ def test_bad_inputs_raise_clear_value_errors() -> None:
         stem_axis(xyz, np.where(np.arange(50) == 7, np.nan, h))
     with pytest.raises(ValueError, match="step must be a positive"):
         stem_axis(xyz, h, step=0.0)
-    with pytest.raises(ValueError, match="too few for an axis"):
+    with pytest.raises(ValueError, match=r"only 0 of the height levels every 0.25 m from 0 to 0.24 m hold 10 or more "
+                                         r"points .*an axis needs two"):
         stem_axis(xyz[:5], h[:5])
     scene, scan = _leaning()
     wx, wh, _ = _wood(scene, scan.points)

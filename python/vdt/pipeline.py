@@ -257,6 +257,11 @@ def _load(source: Any) -> tuple[PointCloud, bool]:
     raise TypeError(f"source must be a file path, a vdt.PointCloud or a simulated scan, got {type(source).__name__}")
 
 
+class _TreeFailure(Exception):
+    """A tree that cannot be measured, for a reason said in the plot's terms
+    (its message is the tree's ``reason`` as it stands)."""
+
+
 def _crown_base(xy: FloatArray, h: FloatArray, stem: Stem, centre_h: float, *, step: float = 0.25,
                 reach: float = 0.25) -> float:
     """Lowest height where a tree's points reach out from its stem: the
@@ -365,11 +370,11 @@ def measure_plot(
             are then found where they leave the stem above the crown base
             and followed outwards (:func:`vdt.slicing.branch_seeds`,
             :func:`vdt.slicing.track`); default None, stems only. Over
-            30 simulated rubber trees per age, 83 and 78 % of branches
+            30 simulated rubber trees per age, 88 and 82 % of branches
             are found at 5 and 10 years, their angles within 5 degrees
-            for 93 and 87 % and their lengths within 20 % for 84 and
-            74 %; at 20 years, whose upper stems the crowns below hide,
-            39 % (``benches/RESULTS.md``). A run takes 1.3 to 1.6 times
+            for 93 and 86 % and their lengths within 20 % for 85 and
+            73 %; at 20 years, whose upper stems the crowns below hide,
+            48 % (``benches/RESULTS.md``). A run takes 1.3 to 1.6 times
             as long.
         min_tree_height: A detected stem whose tree does not reach this
             height (m) is a stump, post or shrub: it goes to ``rejected``
@@ -489,6 +494,8 @@ def measure_plot(
         try:
             _slice_tree(stem, idx, xyz, height, wood, offset, band_mid, step, thickness, max_thickness, dbh_height,
                         row, jobs_xy, jobs_meta, slice_members, branch_step, branch_rows)
+        except _TreeFailure as e:
+            row["status"], row["reason"] = "failed", str(e)
         except Exception as e:  # one bad tree must not cost the plot: record it, go on
             row["status"], row["reason"] = "failed", f"{type(e).__name__}: {e}"
         try:
@@ -664,43 +671,83 @@ def _tree_row(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: Fl
     }
 
 
+#: A traced branch whose axis runs within this distance (m) of an earlier
+#: trace's for more than half its slices is that branch traced again.
+SAME_BRANCH_DISTANCE = 0.08
+
+
+def _track_branch(kd: cKDTree, seed: slicing.BranchSeed, step: float,
+                  thickness: float) -> tuple[list[tuple[slicing.Slice, npt.NDArray[np.intp]]], float]:
+    """One branch followed outwards from its seed (:func:`vdt.slicing.track`),
+    tried again, more leniently, where the track dies within three slices.
+
+    The first try takes no piece wider than the base (``1.5 x`` the seed's
+    radius + 1 cm): past a branch's thin end the track would run on into
+    leaf clumps and other branches, which are wider (on the 10-year plot
+    the cap took lengths within 20 % from 67 to 79 % of branches). But the
+    seed's radius, read from its points' spread, is about 0.6 of the true
+    one, and a sparse branch leaves a thin slab a handful of points; so a
+    track that dies at once is tried again with the cap at ``2 x + 2 cm``,
+    then also with slabs twice as thick. Over 30 trees per age this finds
+    88 / 82 / 48 % of the branches instead of 83 / 78 / 39 % (5 / 10 / 20
+    years). More branches have their length within 20 % (about 162 / 182
+    / 109 against 151 / 174 / 93), if a smaller share of those found.
+
+    Returns the ``(slice, piece)`` pairs and the slabs' thickness (m).
+    """
+    start = seed.centre - step * seed.direction  # the first cut goes through the seed itself: the base
+    tracked: list[tuple[slicing.Slice, npt.NDArray[np.intp]]] = []
+    for cap, th in ((1.5 * seed.radius + 0.01, thickness), (2.0 * seed.radius + 0.02, thickness),
+                    (2.0 * seed.radius + 0.02, 2.0 * thickness)):
+        tracked = slicing.track(kd, start, seed.direction, seed.radius, step=step, thickness=th,
+                                s0=seed.s0 - step, max_growth=3.0, max_misses=3, max_radius=cap)
+        # a twig, a leaf cluster or a stub is not a first-order branch: those
+        # are a metre long and more, so three slices at least
+        if len(tracked) >= 3:
+            break
+    return tracked, th
+
+
+def _traced_again(axis: FloatArray, earlier: list[cKDTree]) -> bool:
+    """Whether a branch's axis points ``(k, 3)`` run along an earlier trace's
+    (``earlier``: KD-trees of those axes, densified).
+
+    A thick branch's points in the shell round the stem can hold two
+    lines, one along each side, and so two seeds. Their slices need share
+    no points (they are cut at other places along the branch), but their
+    centres lie on one axis, where the branches of a whorl part within a
+    few decimetres. Of the 57 second traces on three 10-year plots, this
+    drops 37; a test of shared points dropped 15 (and none this keeps)."""
+    return any(float(np.mean(kd.query(axis)[0] <= SAME_BRANCH_DISTANCE)) > 0.5 for kd in earlier)
+
+
 def _trace_branches(p: FloatArray, kd: cKDTree, wood: npt.NDArray[np.intp], stem_nodes: list[tuple[FloatArray, float]],
                     z_min: float, step: float, thickness: float, add: Any, branches: list[dict[str, Any]],
                     tree_id: int, base_z: float) -> None:
     """First-order branches: seeds where they leave the stem
     (:func:`vdt.slicing.branch_seeds`), each followed outwards slice by slice
-    (:func:`vdt.slicing.track`) and queued for the tape."""
+    (:func:`_track_branch`) and queued for the tape."""
     centres = np.array([c for c, _ in stem_nodes])
     radii = np.array([r for _, r in stem_nodes])
     order = np.argsort(centres[:, 2])
     centres, radii = centres[order], radii[order]
     everything = np.arange(len(p))
-    claimed = np.zeros(len(p), bool)  # points in the pieces of branches already traced
+    earlier: list[cKDTree] = []  # the axes of the branches traced so far
     for seed in slicing.branch_seeds(p[wood], centres, radii, z_min=z_min - 0.3):
-        # the first cut goes through the seed itself: the branch's base.
-        # Seeds come from wood points; the branch is then followed through
+        # seeds come from wood points; the branch is then followed through
         # all the tree's points, as the wood/leaf score misses thin branches
-        start = seed.centre - step * seed.direction
-        # no piece wider than the base: past a branch's thin end the track
-        # would run on into leaf clumps and other branches, which are wider
-        # (on the 10-year plot the cap took lengths within 20 % from 67 to
-        # 79 % of branches)
-        tracked = slicing.track(kd, start, seed.direction, seed.radius, step=step, thickness=thickness,
-                                s0=seed.s0 - step, max_growth=3.0, max_misses=3, max_radius=1.5 * seed.radius + 0.01)
-        # a twig, a leaf cluster or a stub is not a first-order branch: those
-        # are a metre long and more, so three slices at least
+        tracked, th = _track_branch(kd, seed, step, thickness)
         if len(tracked) < 3:
             continue
-        # the same branch reached from a second seed (a thick branch's
-        # shell points can hold two lines): most of its pieces' points are
-        # another's. Branches of a whorl start side by side but share few
-        pieces = np.concatenate([sl.index[piece] for sl, piece in tracked])
-        if claimed[pieces].mean() > 0.5:
+        axis = np.array([sl.point(slicing.centre_radius(sl.xy[piece])[0]) for sl, piece in tracked])
+        if _traced_again(axis, earlier):
             continue
-        claimed[pieces] = True
+        # densified, so that a centre between two of the earlier's is near it
+        f = np.linspace(0.0, 1.0, 10, endpoint=False)[:, None, None]
+        earlier.append(cKDTree(np.vstack([(axis[:-1] + f * np.diff(axis, axis=0)).reshape(-1, 3), axis[-1:]])))
         bid = len([b for b in branches if b["tree_id"] == tree_id]) + 1
         for tsl, piece in tracked:
-            add(tsl, everything, piece, float(tsl.centre[2] - base_z), thickness, branch_id=bid)
+            add(tsl, everything, piece, float(tsl.centre[2] - base_z), th, branch_id=bid)
         # the included angle: between the stem's direction where the branch
         # leaves (from its centres within 0.75 m, or the nearest two: two
         # neighbouring centres alone tilt it by their jitter) and the
@@ -711,10 +758,10 @@ def _trace_branches(p: FloatArray, kd: cKDTree, wood: npt.NDArray[np.intp], stem
         angle = float(np.degrees(np.arccos(np.clip(abs(float(t @ seed.direction)), -1.0, 1.0))))
         # the branch goes on past the last ring the tracker found: its thin
         # end, in leaves, is a line of points rather than a ring
-        ends = [sl.point(slicing.centre_radius(sl.xy[piece])[0]) for sl, piece in tracked[-3:]]
+        ends = axis[-3:]
         beyond = slicing.extent_along(kd, ends[-1], ends[-1] - ends[0]) if np.linalg.norm(ends[-1] - ends[0]) > 0 else 0.0
         branches.append({"tree_id": tree_id, "branch_id": bid, "origin": seed.origin, "direction": seed.direction,
-                         "included_angle": angle, "length": float(tracked[-1][0].s + max(beyond, 0.5 * thickness)),
+                         "included_angle": angle, "length": float(tracked[-1][0].s + max(beyond, 0.5 * th)),
                          "n_sections": len(tracked)})
 
 
@@ -743,7 +790,12 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
     if sel.sum() < 100:
         sel = corridor & (h <= top + 0.25)
         row["reason"] = _join(row["reason"], "few wood points on the stem: axis from all points")
-    axis = slicing.stem_axis(p[sel], h[sel], max_height=top)
+    try:
+        axis = slicing.stem_axis(p[sel], h[sel], max_height=top)
+    except ValueError as e:
+        # said in the plot's terms: the user sees a tree, not an axis fit
+        raise _TreeFailure(f"no stem axis: {int(sel.sum())} points on the stem from the ground up to {top:.2f} m, "
+                           f"at too few heights ({e}); a stem the scanners hardly saw, or not a stem") from e
     row["x"], row["y"], row["z"] = axis.point(0.0)[0] + offset
     # the stem corridor counts whatever the wood/leaf score says: the score
     # is least sure on the stem just below and in the crown (leaves around,

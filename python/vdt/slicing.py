@@ -190,7 +190,9 @@ def stem_axis(
         rows.append([c[0], c[1], float(np.median(p[idx, 2])), lev])
         fitted.append(ok)
     if len(rows) < 2:
-        raise ValueError(f"only {len(rows)} height levels have {min_points}+ points: too few for an axis")
+        raise ValueError(f"only {len(rows)} of the height levels every {step} m from 0 to {top:.2f} m hold {min_points} "
+                         f"or more points (within {band / 2} m of the level): an axis needs two; give the stem's points "
+                         f"over a longer stretch of its height")
     lv = np.array(rows)
     deg = min(degree, len(lv) - 1)
     w = np.where(np.array(fitted), 1.0, 0.5)  # a median centre is biased towards the scanner: trust it less
