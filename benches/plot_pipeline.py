@@ -166,7 +166,9 @@ def real() -> str:
         dbh = " ".join(f"{a * 100:.1f}/{b * 100:.1f}" for a, b in zip(ok["dbh"], ok["dbh_circle"]))
         reasons: dict[str, int] = {}
         for r in t[t.status != "ok"]["reason"]:
-            key = str(r).split("; ")[-1][:60]
+            key = str(r).split("; ")[-1]  # the last reason is the one that stopped the tree
+            if len(key) > 100:
+                key = key[:key.rfind(" ", 0, 100)] + " ..."
             reasons[key] = reasons.get(key, 0) + 1
         why = "; ".join(f"{v}x {k}" for k, v in reasons.items())
         rows.append(f"| {f} | {len(res.labels['tree_id']):,} | {len(t)} | {len(ok)} | {len(res.rejected)} | {dbh} | "

@@ -2,6 +2,7 @@
 its behaviour on bad input and on trees that fail."""
 
 import json
+import re
 
 import laspy
 import numpy as np
@@ -312,9 +313,10 @@ def test_a_stem_without_an_axis_fails_in_plain_words(branched_tree, monkeypatch)
     res = vdt.measure_plot(cloud, progress=False, method="limit")
     row = res.trees.iloc[0]
     assert row["status"] == "failed"
-    # the tree's terms first, the axis fit's detail after; no exception's name
-    assert row["reason"].startswith("no stem axis: ") and "a stem the scanners hardly saw, or not a stem" in row["reason"]
-    assert "only 1 of the height levels" in row["reason"] and "Error" not in row["reason"]
+    # in the plot's terms, not the axis fit's; no exception's name
+    assert row["reason"].startswith("no stem axis: ") and row["reason"].endswith("(a stem the scanners hardly saw, or not a stem)")
+    assert re.search(r"the \d+ points of its stem up to \d+\.\d\d m above the terrain lie at too few heights",
+                     row["reason"]) and "Error" not in row["reason"]
 
 
 def test_failed_branch_tracing_keeps_the_stem(branched_tree, monkeypatch):
@@ -373,3 +375,17 @@ def test_export_writes_meshes_cylinders_and_a_picture(result, tmp_path):
     sk = result.skeletons[0]
     assert scene.geometry[f"tree_{sk.tree_id}"].volume == pytest.approx(sk.volume(), rel=0.06)
     assert not list(tmp_path.glob(".*"))
+
+
+def test_a_section_the_detector_got_into_says_so_and_has_no_sizes():
+    # half a ring, no gap filling: the detector gets in, even when larger
+    t = np.linspace(0.0, np.pi, 200)
+    xy = np.ascontiguousarray(np.c_[0.1 * np.cos(t), 0.1 * np.sin(t)])
+    results, radii = pipeline._measure([xy], method="limit", fill_gaps=False)
+    assert not results[0].closed
+    meta = [{"tree_id": 0, "branch_id": 0, "s": 1.3, "height": 1.3, "thickness": 0.05, "is_dbh": True, "kind": "stem",
+             "component": 0, "centre": np.zeros(3), "u": np.array([1.0, 0.0, 0.0]), "v": np.array([0.0, 1.0, 0.0])}]
+    row = pipeline._sections_table(meta, [xy], results, radii, np.zeros(3)).iloc[0]
+    assert not row["closed"] and np.isnan(row["area"]) and np.isnan(row["girth_diameter"])
+    assert row["error"].startswith("the detector got inside through an opening in the outline")
+    assert row["detector_radius"] > 0

@@ -794,8 +794,8 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
         axis = slicing.stem_axis(p[sel], h[sel], max_height=top)
     except ValueError as e:
         # said in the plot's terms: the user sees a tree, not an axis fit
-        raise _TreeFailure(f"no stem axis: {int(sel.sum())} points on the stem from the ground up to {top:.2f} m, "
-                           f"at too few heights ({e}); a stem the scanners hardly saw, or not a stem") from e
+        raise _TreeFailure(f"no stem axis: the {int(sel.sum())} points of its stem up to {top:.2f} m above the "
+                           f"terrain lie at too few heights (a stem the scanners hardly saw, or not a stem)") from e
     row["x"], row["y"], row["z"] = axis.point(0.0)[0] + offset
     # the stem corridor counts whatever the wood/leaf score says: the score
     # is least sure on the stem just below and in the crown (leaves around,
@@ -915,7 +915,8 @@ def _sections_table(meta: list[dict[str, Any]], xys: list[FloatArray], results: 
             "completeness": comp.grade if comp is not None else "",
             "coverage": comp.coverage if comp is not None else np.nan,
             "detector_radius": radius, "closed": closed,
-            "error": res.error or ("" if closed else "the detector got inside: not closed"),
+            "error": res.error or ("" if closed else "the detector got inside through an opening in the outline, also at "
+                                     "the largest detector tried (detector_radius): not closed"),
         })
     return pd.DataFrame(rows, columns=_SECTION_COLUMNS)
 
