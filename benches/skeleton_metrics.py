@@ -24,8 +24,8 @@ Ten trees are few: one tree is 10 % of a plot's shares. ``--seeds N``
 measures each age at N plots (its benchmark seed, then seeds 3, 4, ...)
 and adds a row pooling their trees.
 
-Prints a table and writes ``benches/out/skeleton_metrics.md``. About 6
-minutes on 2 cores, and about 6 more for each further seed::
+Prints a table and writes ``benches/out/skeleton_metrics.md``. About 3
+minutes on 2 cores, and about 3 more for each further seed::
 
     python benches/skeleton_metrics.py              # all three
     python benches/skeleton_metrics.py rubber-10y   # one
