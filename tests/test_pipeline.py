@@ -282,12 +282,10 @@ def test_a_branch_track_that_dies_at_once_is_tried_again(n_points, seed_radius, 
 
 
 def test_a_branch_traced_from_two_seeds_counts_once():
-    from scipy.spatial import cKDTree
-
     d = np.array([1.0, 0.0, 1.0]) / np.sqrt(2.0)
     side = np.array([0.0, 1.0, 0.0])
     first = np.outer(np.arange(0.25, 2.0, 0.25), d)
-    earlier = [cKDTree(np.vstack([first[:-1] + f * np.diff(first, axis=0) for f in np.linspace(0, 1, 10, endpoint=False)]))]
+    earlier = [pipeline._axis_tree(first)]
     # the same branch from a seed on its other side: centres 3 cm off, cut
     # half a step apart, so its slices share no points with the first's
     again = np.outer(np.arange(0.37, 2.0, 0.25), d) + 0.03 * side

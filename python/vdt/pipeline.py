@@ -708,9 +708,16 @@ def _track_branch(kd: cKDTree, seed: slicing.BranchSeed, step: float,
     return tracked, th
 
 
+def _axis_tree(axis: FloatArray) -> cKDTree:
+    """A KD-tree of a traced branch's axis ``(k, 3)``, ten points per slice
+    step, so that a centre cut between two of its slices is near it too."""
+    f = np.linspace(0.0, 1.0, 10, endpoint=False)[:, None, None]
+    return cKDTree(np.vstack([(axis[:-1] + f * np.diff(axis, axis=0)).reshape(-1, 3), axis[-1:]]))
+
+
 def _traced_again(axis: FloatArray, earlier: list[cKDTree]) -> bool:
     """Whether a branch's axis points ``(k, 3)`` run along an earlier trace's
-    (``earlier``: KD-trees of those axes, densified).
+    (``earlier``: their :func:`_axis_tree`).
 
     A thick branch's points in the shell round the stem can hold two
     lines, one along each side, and so two seeds. Their slices need share
@@ -742,9 +749,7 @@ def _trace_branches(p: FloatArray, kd: cKDTree, wood: npt.NDArray[np.intp], stem
         axis = np.array([sl.point(slicing.centre_radius(sl.xy[piece])[0]) for sl, piece in tracked])
         if _traced_again(axis, earlier):
             continue
-        # densified, so that a centre between two of the earlier's is near it
-        f = np.linspace(0.0, 1.0, 10, endpoint=False)[:, None, None]
-        earlier.append(cKDTree(np.vstack([(axis[:-1] + f * np.diff(axis, axis=0)).reshape(-1, 3), axis[-1:]])))
+        earlier.append(_axis_tree(axis))
         bid = len([b for b in branches if b["tree_id"] == tree_id]) + 1
         for tsl, piece in tracked:
             add(tsl, everything, piece, float(tsl.centre[2] - base_z), th, branch_id=bid)
