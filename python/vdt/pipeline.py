@@ -374,7 +374,7 @@ def measure_plot(
             are found at 5 and 10 years, their angles within 5 degrees
             for 93 and 86 % and their lengths within 20 % for 85 and
             73 %; at 20 years, whose upper stems the crowns below hide,
-            48 % (``benches/RESULTS.md``). A run takes 1.3 to 1.6 times
+            48 % (``benches/RESULTS.md``). A run takes 1.4 to 1.9 times
             as long.
         min_tree_height: A detected stem whose tree does not reach this
             height (m) is a stump, post or shrub: it goes to ``rejected``
