@@ -432,6 +432,9 @@ def segment_trees(
     # a zero-length edge would read as "no edge" in a sparse matrix
     w = np.maximum(w, 1e-6)
     graph = sparse.coo_matrix((w, (pairs[:, 0], pairs[:, 1])), shape=(len(cells), len(cells))).tocsr()
+    # the graph's connected parts: a followed stem's cells must be in its
+    # band's, and the cells no path reaches are whole parts, carried whole
+    comp = csgraph.connected_components(graph, directed=False)[1]
 
     # seed cells: each stem's seed points' cells, first stem wins a shared cell
     pos = np.full(len(p), -1, np.int64)
@@ -454,7 +457,6 @@ def segment_trees(
         fc, ft, fd = _follow_stems(p, kept, inverse, stem_list, band_z, on)
         # no further than the stem's own points reach: a piece past a gap
         # (a crown top behind leaves) is the gap bridging's to judge
-        comp = csgraph.connected_components(graph, directed=False)[1]
         joined = np.zeros(len(fc), bool)
         for c, s in zip(seed_cells, stem_list):
             joined |= (ft == s.tree_id) & np.isin(comp[fc], comp[c])
@@ -487,8 +489,9 @@ def segment_trees(
     lost = np.flatnonzero(cell_tree == UNASSIGNED)
     if len(lost) == len(cells):  # no stem reached anything: nowhere to carry to
         lost = lost[:0]
-    # whole clusters are carried, so the clusters stay those of the first round
-    comp_all = csgraph.connected_components(graph[lost][:, lost], directed=False)[1] if len(lost) else lost
+    # whole clusters are carried, so the clusters stay those of the first
+    # round: the unreached parts of the graph, numbered from 0
+    comp_all = np.unique(comp[lost], return_inverse=True)[1].ravel() if len(lost) else lost
     n_bridged = _bridge(cells, cell_tree, cell_dist, lost, comp_all, max_gap)
     n_floating = 0
     if float_gap > max_gap and len(lost):
