@@ -246,57 +246,6 @@ def test_branches_traced_on_request(branched_tree):
     assert (sec[sec.kind == "stem"]["branch_id"] == 0).all()
 
 
-def _even_tube(d, radius, length, n):
-    """``n`` points spread evenly over a tube from the origin along ``d``."""
-    d = np.asarray(d, float) / np.linalg.norm(d)
-    a = np.cross(d, [0.0, 0.0, 1.0])
-    a /= np.linalg.norm(a)
-    b = np.cross(d, a)
-    t, s = np.arange(n) * 2.399963, np.linspace(0.0, length, n)  # golden-angle turns
-    return np.outer(s, d) + radius * (np.outer(np.cos(t), a) + np.outer(np.sin(t), b))
-
-
-@pytest.mark.parametrize("n_points, seed_radius, thickness", [
-    (20000, 0.03, 0.05),   # a good seed: the first try
-    (20000, 0.012, 0.05),  # the seed's radius reads low: the base's cap would stop it at once
-    (300, 0.03, 0.1),      # sparse: 7 points in a 5 cm slab, too few for a ring
-])
-def test_a_branch_track_that_dies_at_once_is_tried_again(n_points, seed_radius, thickness):
-    from scipy.spatial import cKDTree
-
-    from vdt import slicing
-
-    d = np.array([1.0, 0.0, 1.0]) / np.sqrt(2.0)
-    kd = cKDTree(_even_tube(d, 0.035, 2.0, n_points))
-    seed = slicing.BranchSeed(centre=0.3 * d, direction=d, origin=np.zeros(3), s0=0.3, radius=seed_radius, n_points=50)
-    tracked, th = pipeline._track_branch(kd, seed, 0.25, 0.05)
-    assert th == thickness
-    # followed to its end (2 m), a slice every 0.25 m from the base on
-    assert len(tracked) == 7 and tracked[-1][0].s == pytest.approx(1.8)
-    for sl, piece in tracked:
-        centre = sl.point(slicing.centre_radius(sl.xy[piece])[0])
-        assert np.linalg.norm(np.cross(centre, d)) < 0.01  # on the tube's axis
-    # a stub stays a stub: under three slices however leniently it is tracked
-    stub, _ = pipeline._track_branch(cKDTree(_even_tube(d, 0.035, 0.7, 20000)), seed, 0.25, 0.05)
-    assert len(stub) < 3
-
-
-def test_a_branch_traced_from_two_seeds_counts_once():
-    d = np.array([1.0, 0.0, 1.0]) / np.sqrt(2.0)
-    side = np.array([0.0, 1.0, 0.0])
-    first = np.outer(np.arange(0.25, 2.0, 0.25), d)
-    earlier = [pipeline._axis_tree(first)]
-    # the same branch from a seed on its other side: centres 3 cm off, cut
-    # half a step apart, so its slices share no points with the first's
-    again = np.outer(np.arange(0.37, 2.0, 0.25), d) + 0.03 * side
-    assert pipeline._traced_again(again, earlier)
-    # a branch of the same whorl, 30 degrees round: they part within decimetres
-    c, s_ = np.cos(np.radians(30)), np.sin(np.radians(30))
-    sibling = np.outer(np.arange(0.25, 2.0, 0.25), np.array([c * d[0], s_ * d[0], d[2]]))
-    assert not pipeline._traced_again(sibling, earlier)
-    assert not pipeline._traced_again(again, [])
-
-
 def test_a_stem_without_an_axis_fails_in_plain_words(branched_tree, monkeypatch):
     from vdt import slicing
 

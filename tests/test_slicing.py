@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import vdt
+from vdt import slicing
 from vdt.slicing import Slice, StemAxis, components, cut_slices, stem_axis
 from vdt.synthetic import Mesh, Scene, Stem, Tree, plot
 from vdt.synthetic.scene import Ground
@@ -410,3 +411,106 @@ def test_slicing_docstring_examples_run() -> None:
 
     failed, tried = doctest.testmod(vdt.slicing, raise_on_error=False, verbose=False)
     assert tried >= 1 and failed == 0
+
+
+def _even_tube(d, radius, length, n):
+    """``n`` points spread evenly over a tube from the origin along ``d``."""
+    d = np.asarray(d, float) / np.linalg.norm(d)
+    a = np.cross(d, [0.0, 0.0, 1.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(d, a)
+    t, s = np.arange(n) * 2.399963, np.linspace(0.0, length, n)  # golden-angle turns
+    return np.outer(s, d) + radius * (np.outer(np.cos(t), a) + np.outer(np.sin(t), b))
+
+
+@pytest.mark.parametrize("n_points, seed_radius, thickness", [
+    (20000, 0.03, 0.05),   # a good seed: the first try
+    (20000, 0.012, 0.05),  # the seed's radius reads low: the base's cap would stop it at once
+    (300, 0.03, 0.1),      # sparse: 7 points in a 5 cm slab, too few for a ring
+])
+def test_a_branch_track_that_dies_at_once_is_tried_again(n_points, seed_radius, thickness):
+    from scipy.spatial import cKDTree
+
+    d = np.array([1.0, 0.0, 1.0]) / np.sqrt(2.0)
+    kd = cKDTree(_even_tube(d, 0.035, 2.0, n_points))
+    seed = slicing.BranchSeed(centre=0.3 * d, direction=d, origin=np.zeros(3), s0=0.3, radius=seed_radius, n_points=50)
+    tracked, th = slicing._track_branch(kd, seed, 0.25, 0.05)
+    assert th == thickness
+    # followed to its end (2 m), a slice every 0.25 m from the base on
+    assert len(tracked) == 7 and tracked[-1][0].s == pytest.approx(1.8)
+    for sl, piece in tracked:
+        centre = sl.point(slicing.centre_radius(sl.xy[piece])[0])
+        assert np.linalg.norm(np.cross(centre, d)) < 0.01  # on the tube's axis
+    # a stub stays a stub: under three slices however leniently it is tracked
+    stub, _ = slicing._track_branch(cKDTree(_even_tube(d, 0.035, 0.7, 20000)), seed, 0.25, 0.05)
+    assert len(stub) < 3
+
+
+def test_a_branch_traced_from_two_seeds_counts_once():
+    d = np.array([1.0, 0.0, 1.0]) / np.sqrt(2.0)
+    side = np.array([0.0, 1.0, 0.0])
+    first = np.outer(np.arange(0.25, 2.0, 0.25), d)
+    earlier = [slicing._axis_tree(first)]
+    # the same branch from a seed on its other side: centres 3 cm off, cut
+    # half a step apart, so its slices share no points with the first's
+    again = np.outer(np.arange(0.37, 2.0, 0.25), d) + 0.03 * side
+    assert slicing._traced_again(again, earlier)
+    # a branch of the same whorl, 30 degrees round: they part within decimetres
+    c, s_ = np.cos(np.radians(30)), np.sin(np.radians(30))
+    sibling = np.outer(np.arange(0.25, 2.0, 0.25), np.array([c * d[0], s_ * d[0], d[2]]))
+    assert not slicing._traced_again(sibling, earlier)
+    assert not slicing._traced_again(again, [])
+
+
+def _stem_with_branches(rng, branches, stem_radius=0.15, height=8.0, n_stem=60000, n_branch=8000):
+    """A vertical stem at the origin with straight 5 cm branches, each
+    ``(z, azimuth deg, zenith deg, length)``; its points and the branch label
+    of each (0 the stem, 1, 2, ...)."""
+    t, z = rng.uniform(0, 2 * np.pi, n_stem), rng.uniform(0, height, n_stem)
+    parts, labels = [np.c_[stem_radius * np.cos(t), stem_radius * np.sin(t), z]], [np.zeros(n_stem, int)]
+    for k, (z0, az, zen, length) in enumerate(branches, start=1):
+        az, zen = np.radians(az), np.radians(zen)
+        d = np.array([np.sin(zen) * np.cos(az), np.sin(zen) * np.sin(az), np.cos(zen)])
+        a = np.cross(d, [0.0, 0.0, 1.0])
+        a /= np.linalg.norm(a)
+        b = np.cross(d, a)
+        u, s = rng.uniform(0, 2 * np.pi, n_branch), rng.uniform(0, length, n_branch)
+        parts.append(np.outer(s, d) + 0.025 * (np.outer(np.cos(u), a) + np.outer(np.sin(u), b)) + [0, 0, z0])
+        labels.append(np.full(n_branch, k))
+    return np.vstack(parts), np.concatenate(labels)
+
+
+def test_trace_branches_follows_each_branch_to_its_end():
+    rng = np.random.default_rng(3)
+    # zeniths of 45 degrees and more: a steeper seed is followed back to the
+    # stem at 45 degrees (branch_seeds), so its origin reads high
+    truth = [(3.0, 0.0, 45.0, 2.0), (4.0, 120.0, 60.0, 1.5), (5.0, 240.0, 50.0, 2.5)]
+    pts, label = _stem_with_branches(rng, truth)
+    centres = np.c_[np.zeros(15), np.zeros(15), np.arange(0.5, 8.0, 0.5)]
+    traced = slicing.trace_branches(pts, label >= 0, centres, np.full(15, 0.15), z_min=2.0)
+    assert len(traced) == 3
+    for b, (z0, az, zen, length) in zip(traced, truth):  # lowest first
+        assert b.length == pytest.approx(length, rel=0.05)
+        assert b.included_angle == pytest.approx(zen, abs=5.0)
+        assert b.seed.origin[2] == pytest.approx(z0, abs=0.1)
+        assert b.axis.shape == (len(b.slices), 3) and b.thickness == 0.05
+        # every slice's piece is this branch's points, none of the stem's or another's
+        own = np.concatenate([sl.index[piece] for sl, piece in b.slices])
+        assert np.all(label[own] == truth.index((z0, az, zen, length)) + 1)
+    # the wood as indices reads as the mask does; a shared KD-tree changes nothing
+    from scipy.spatial import cKDTree
+
+    again = slicing.trace_branches(pts, np.arange(len(pts)), centres, np.full(15, 0.15), z_min=2.0, kd=cKDTree(pts))
+    assert [b.length for b in again] == [b.length for b in traced]
+    # none above the stem's measured top, none below z_min
+    assert slicing.trace_branches(pts, label >= 0, centres, np.full(15, 0.15), z_min=5.5) == []
+
+
+def test_trace_branches_says_what_is_wrong_with_its_input():
+    pts = np.zeros((10, 3))
+    with pytest.raises(ValueError, match=r"xyz must have shape \(n, 3\)"):
+        slicing.trace_branches(pts[:, :2], np.ones(10, bool), pts, np.ones(10), z_min=0.0)
+    with pytest.raises(ValueError, match="wood must be a mask of 10 points"):
+        slicing.trace_branches(pts, np.ones(9, bool), pts, np.ones(10), z_min=0.0)
+    with pytest.raises(ValueError, match="step"):
+        slicing.trace_branches(pts, np.ones(10, bool), pts, np.ones(10), z_min=0.0, step=0.0)

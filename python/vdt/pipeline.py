@@ -40,7 +40,7 @@ from scipy.spatial import cKDTree
 from . import slicing
 from .export import atomic_path, write_csv
 from .ground import ground_stage, remove_noise
-from .pointcloud import PointCloud, principal_direction
+from .pointcloud import PointCloud
 from .metrics import branch_metrics, crown_metrics, plot_summary, stem_tilt
 from .segmentation import Stem, detect_stems, segment_trees
 from .skeleton import Skeleton, build_skeleton
@@ -673,101 +673,22 @@ def _tree_row(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: Fl
 
 #: A traced branch whose axis runs within this distance (m) of an earlier
 #: trace's for more than half its slices is that branch traced again.
-SAME_BRANCH_DISTANCE = 0.08
-
-
-def _track_branch(kd: cKDTree, seed: slicing.BranchSeed, step: float,
-                  thickness: float) -> tuple[list[tuple[slicing.Slice, npt.NDArray[np.intp]]], float]:
-    """One branch followed outwards from its seed (:func:`vdt.slicing.track`),
-    tried again, more leniently, where the track dies within three slices.
-
-    The first try takes no piece wider than the base (``1.5 x`` the seed's
-    radius + 1 cm): past a branch's thin end the track would run on into
-    leaf clumps and other branches, which are wider (on the 10-year plot
-    the cap took lengths within 20 % from 67 to 79 % of branches). But the
-    seed's radius, read from its points' spread, is about 0.6 of the true
-    one, and a sparse branch leaves a thin slab a handful of points; so a
-    track that dies at once is tried again with the cap at ``2 x + 2 cm``,
-    then also with slabs twice as thick. Over 30 trees per age this finds
-    88 / 82 / 48 % of the branches instead of 83 / 78 / 39 % (5 / 10 / 20
-    years). More branches have their length within 20 % (about 162 / 182
-    / 109 against 151 / 174 / 93), if a smaller share of those found.
-
-    Returns the ``(slice, piece)`` pairs and the slabs' thickness (m).
-    """
-    start = seed.centre - step * seed.direction  # the first cut goes through the seed itself: the base
-    tracked: list[tuple[slicing.Slice, npt.NDArray[np.intp]]] = []
-    for cap, th in ((1.5 * seed.radius + 0.01, thickness), (2.0 * seed.radius + 0.02, thickness),
-                    (2.0 * seed.radius + 0.02, 2.0 * thickness)):
-        tracked = slicing.track(kd, start, seed.direction, seed.radius, step=step, thickness=th,
-                                s0=seed.s0 - step, max_growth=3.0, max_misses=3, max_radius=cap)
-        # a twig, a leaf cluster or a stub is not a first-order branch: those
-        # are a metre long and more, so three slices at least
-        if len(tracked) >= 3:
-            break
-    return tracked, th
-
-
-def _axis_tree(axis: FloatArray) -> cKDTree:
-    """A KD-tree of a traced branch's axis ``(k, 3)``, ten points per slice
-    step, so that a centre cut between two of its slices is near it too."""
-    f = np.linspace(0.0, 1.0, 10, endpoint=False)[:, None, None]
-    return cKDTree(np.vstack([(axis[:-1] + f * np.diff(axis, axis=0)).reshape(-1, 3), axis[-1:]]))
-
-
-def _traced_again(axis: FloatArray, earlier: list[cKDTree]) -> bool:
-    """Whether a branch's axis points ``(k, 3)`` run along an earlier trace's
-    (``earlier``: their :func:`_axis_tree`).
-
-    A thick branch's points in the shell round the stem can hold two
-    lines, one along each side, and so two seeds. Their slices need share
-    no points (they are cut at other places along the branch), but their
-    centres lie on one axis, where the branches of a whorl part within a
-    few decimetres. Of the 57 second traces on three 10-year plots, this
-    drops 37; a test of shared points dropped 15 (and none this keeps)."""
-    return any(float(np.mean(kd.query(axis)[0] <= SAME_BRANCH_DISTANCE)) > 0.5 for kd in earlier)
-
-
 def _trace_branches(p: FloatArray, kd: cKDTree, wood: npt.NDArray[np.intp], stem_nodes: list[tuple[FloatArray, float]],
                     z_min: float, step: float, thickness: float, add: Any, branches: list[dict[str, Any]],
                     tree_id: int, base_z: float) -> None:
-    """First-order branches: seeds where they leave the stem
-    (:func:`vdt.slicing.branch_seeds`), each followed outwards slice by slice
-    (:func:`_track_branch`) and queued for the tape."""
+    """The tree's first-order branches (:func:`vdt.slicing.trace_branches`),
+    their slices queued for the tape (``add``) and their rows for the
+    branch table (``branches``)."""
     centres = np.array([c for c, _ in stem_nodes])
     radii = np.array([r for _, r in stem_nodes])
-    order = np.argsort(centres[:, 2])
-    centres, radii = centres[order], radii[order]
     everything = np.arange(len(p))
-    earlier: list[cKDTree] = []  # the axes of the branches traced so far
-    for seed in slicing.branch_seeds(p[wood], centres, radii, z_min=z_min - 0.3):
-        # seeds come from wood points; the branch is then followed through
-        # all the tree's points, as the wood/leaf score misses thin branches
-        tracked, th = _track_branch(kd, seed, step, thickness)
-        if len(tracked) < 3:
-            continue
-        axis = np.array([sl.point(slicing.centre_radius(sl.xy[piece])[0]) for sl, piece in tracked])
-        if _traced_again(axis, earlier):
-            continue
-        earlier.append(_axis_tree(axis))
-        bid = len([b for b in branches if b["tree_id"] == tree_id]) + 1
-        for tsl, piece in tracked:
-            add(tsl, everything, piece, float(tsl.centre[2] - base_z), th, branch_id=bid)
-        # the included angle: between the stem's direction where the branch
-        # leaves (from its centres within 0.75 m, or the nearest two: two
-        # neighbouring centres alone tilt it by their jitter) and the
-        # branch's direction there (the seed cluster's axis: the chord to
-        # pieces further out bends with the leaves round them)
-        dz = np.abs(centres[:, 2] - seed.origin[2])
-        t = principal_direction(centres[(dz <= 0.75) | (dz <= np.sort(dz)[1])])
-        angle = float(np.degrees(np.arccos(np.clip(abs(float(t @ seed.direction)), -1.0, 1.0))))
-        # the branch goes on past the last ring the tracker found: its thin
-        # end, in leaves, is a line of points rather than a ring
-        ends = axis[-3:]
-        beyond = slicing.extent_along(kd, ends[-1], ends[-1] - ends[0]) if np.linalg.norm(ends[-1] - ends[0]) > 0 else 0.0
-        branches.append({"tree_id": tree_id, "branch_id": bid, "origin": seed.origin, "direction": seed.direction,
-                         "included_angle": angle, "length": float(tracked[-1][0].s + max(beyond, 0.5 * th)),
-                         "n_sections": len(tracked)})
+    # seeds from a little under the crown base: the lowest branches leave there
+    for bid, b in enumerate(slicing.trace_branches(p, wood, centres, radii, z_min=z_min - 0.3, step=step,
+                                                   thickness=thickness, kd=kd), start=1):
+        for tsl, piece in b.slices:
+            add(tsl, everything, piece, float(tsl.centre[2] - base_z), b.thickness, branch_id=bid)
+        branches.append({"tree_id": tree_id, "branch_id": bid, "origin": b.seed.origin, "direction": b.seed.direction,
+                         "included_angle": b.included_angle, "length": b.length, "n_sections": len(b.slices)})
 
 
 def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: FloatArray,

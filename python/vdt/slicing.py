@@ -1,16 +1,20 @@
 """Slicing: the stem axis of one tree and cross-section slices along it
-(issue 5, stages 5 and 6).
+(issue 5, stages 5 and 6), and along its first-order branches (issue 6).
 
 :func:`stem_axis` follows the stem's wood points up as a smooth 3D curve,
 :func:`cut_slices` cuts slabs perpendicular to that curve and projects them
 on their planes (so a leaning stem gives circles, not ellipses), and
 :func:`components` splits a slice into connected pieces (stem and branch
-cuts). All lengths are metres.
+cuts). Where no smooth curve holds (an upper stem among branches, a
+branch), :func:`track` follows the piece slice by slice instead;
+:func:`branch_seeds` finds where branches leave a measured stem and
+:func:`trace_branches` follows each of them out. All lengths are metres.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -18,9 +22,8 @@ from numpy.polynomial import Polynomial
 
 from .pointcloud import points_and_heights, principal_direction
 
-__all__ = ["StemAxis", "Slice", "BranchSeed", "stem_axis", "cut_slices", "components", "stem_component", "centre_radius", "extent_along",
-           "track",
-           "branch_seeds"]
+__all__ = ["StemAxis", "Slice", "BranchSeed", "TracedBranch", "stem_axis", "cut_slices", "components", "stem_component",
+           "centre_radius", "extent_along", "track", "branch_seeds", "trace_branches"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -821,3 +824,180 @@ def branch_seeds(
         seeds.append(BranchSeed(centre, d, origin, float(s0), max(radius, 0.005), int(len(q))))
     seeds.sort(key=lambda b: float(b.origin[2]))
     return seeds
+
+
+#: A trace whose centres lie within this distance (m) of an earlier trace's
+#: axis, for more than half of its slices, is that branch again (:func:`trace_branches`).
+SAME_BRANCH_DISTANCE = 0.08
+
+
+@dataclass(frozen=True)
+class TracedBranch:
+    """A first-order branch followed out from the stem, from :func:`trace_branches`.
+
+    Attributes:
+        seed: Where it leaves the stem.
+        slices: ``(slice, piece)`` pairs from the base outwards, as :func:`track`
+            gives them: ``slice.index[piece]`` are the branch's points in
+            that slice (rows of the points given), ``slice.xy[piece]`` their
+            coordinates in the slice's plane.
+        thickness: The slices' thickness (m).
+        axis: The pieces' centres ``(k, 3)`` (m), base first.
+        included_angle: Angle (degrees) between the stem and the branch where it leaves.
+        length: Along its axis from the stem axis to its end (m).
+    """
+
+    seed: BranchSeed
+    slices: list[tuple[Slice, npt.NDArray[np.intp]]] = field(repr=False)
+    thickness: float
+    axis: FloatArray = field(repr=False)
+    included_angle: float
+    length: float
+
+
+def _track_branch(kd: Any, seed: BranchSeed, step: float,
+                  thickness: float) -> tuple[list[tuple[Slice, npt.NDArray[np.intp]]], float]:
+    """One branch followed outwards from its seed (:func:`track`), tried
+    again, more leniently, where the track dies within three slices.
+
+    The first try takes no piece wider than the base (``1.5 x`` the seed's
+    radius + 1 cm): past a branch's thin end the track would run on into
+    leaf clumps and other branches, which are wider (on the 10-year plot
+    the cap took lengths within 20 % from 67 to 79 % of branches). But the
+    seed's radius, read from its points' spread, is about 0.6 of the true
+    one, and a sparse branch leaves a thin slab a handful of points; so a
+    track that dies at once is tried again with the cap at ``2 x + 2 cm``,
+    then also with slabs twice as thick. Over 30 trees per age this finds
+    88 / 82 / 48 % of the branches instead of 83 / 78 / 39 % (5 / 10 / 20
+    years). More branches have their length within 20 % (about 162 / 182
+    / 109 against 151 / 174 / 93), if a smaller share of those found.
+
+    Returns the ``(slice, piece)`` pairs and the slabs' thickness (m).
+    """
+    start = seed.centre - step * seed.direction  # the first cut goes through the seed itself: the base
+    tracked: list[tuple[Slice, npt.NDArray[np.intp]]] = []
+    for cap, th in ((1.5 * seed.radius + 0.01, thickness), (2.0 * seed.radius + 0.02, thickness),
+                    (2.0 * seed.radius + 0.02, 2.0 * thickness)):
+        tracked = track(kd, start, seed.direction, seed.radius, step=step, thickness=th, s0=seed.s0 - step,
+                        max_growth=3.0, max_misses=3, max_radius=cap)
+        # a twig, a leaf cluster or a stub is not a first-order branch: those
+        # are a metre long and more, so three slices at least
+        if len(tracked) >= 3:
+            break
+    return tracked, th
+
+
+def _axis_tree(axis: FloatArray) -> Any:
+    """A KD-tree of a traced branch's axis ``(k, 3)``, ten points per slice
+    step, so that a centre cut between two of its slices is near it too."""
+    from scipy.spatial import cKDTree
+
+    f = np.linspace(0.0, 1.0, 10, endpoint=False)[:, None, None]
+    return cKDTree(np.vstack([(axis[:-1] + f * np.diff(axis, axis=0)).reshape(-1, 3), axis[-1:]]))
+
+
+def _traced_again(axis: FloatArray, earlier: list[Any]) -> bool:
+    """Whether a branch's axis points ``(k, 3)`` run along an earlier trace's
+    (``earlier``: their :func:`_axis_tree`).
+
+    A thick branch's points in the shell round the stem can hold two
+    lines, one along each side, and so two seeds. Their slices need share
+    no points (they are cut at other places along the branch), but their
+    centres lie on one axis, where the branches of a whorl part within a
+    few decimetres. Of the 57 second traces on three 10-year plots, this
+    drops 37; a test of shared points dropped 15 (and none this keeps)."""
+    return any(float(np.mean(kd.query(axis)[0] <= SAME_BRANCH_DISTANCE)) > 0.5 for kd in earlier)
+
+
+def trace_branches(
+    xyz: npt.ArrayLike,
+    wood: npt.ArrayLike,
+    stem_centres: npt.ArrayLike,
+    stem_radii: npt.ArrayLike,
+    *,
+    z_min: float,
+    step: float = 0.25,
+    thickness: float = 0.05,
+    kd: Any = None,
+) -> list[TracedBranch]:
+    """Finds the first-order branches of one tree and follows each outwards.
+
+    Seeds come from the wood points round the measured stem
+    (:func:`branch_seeds`); each is then followed slice by slice through
+    *all* the tree's points (:func:`track`, tried again more leniently
+    where it dies within three slices), because the wood/leaf score misses
+    thin branches. A track of fewer than three slices is a twig, a leaf
+    clump or a stub, and is dropped; so is a second trace of a branch
+    already traced (its centres lie along that branch's axis). The
+    branch's length runs from the stem axis to its last slice and on along
+    its last direction as far as points go (:func:`extent_along`): past the
+    last ring the tracker found, its thin end in the leaves is a line of
+    points rather than a ring.
+
+    Args:
+        xyz: The tree's points ``(n, 3)`` (m).
+        wood: Its wood points: a mask ``(n,)`` or indices into ``xyz``.
+        stem_centres: Stem axis points ``(m, 3)`` (m), e.g. the measured
+            sections' centres, in any order.
+        stem_radii: The stem's radius ``(m,)`` (m) at those points.
+        z_min: Lowest z (m) a branch may leave the stem at (a little under the crown base).
+        step: Spacing (m) of the slices along a branch.
+        thickness: Their thickness (m).
+        kd: A :class:`scipy.spatial.cKDTree` of ``xyz``, if there is one already.
+
+    Returns:
+        One :class:`TracedBranch` per branch, lowest seed first.
+
+    Example:
+        >>> import numpy as np
+        >>> rng = np.random.default_rng(0)
+        >>> t, z = rng.uniform(0, 2 * np.pi, 40000), rng.uniform(0, 6, 40000)
+        >>> stem = np.c_[0.15 * np.cos(t), 0.15 * np.sin(t), z]
+        >>> d = np.array([1.0, 0.0, 1.0]) / np.sqrt(2)  # a 2 m branch, 5 cm thick, at 45 degrees from 3 m up
+        >>> a, s = rng.uniform(0, 2 * np.pi, 8000), rng.uniform(0, 2, 8000)
+        >>> branch = np.outer(s, d) + 0.025 * np.c_[np.cos(a) * d[2], np.sin(a), -np.cos(a) * d[0]] + [0, 0, 3]
+        >>> pts = np.vstack([stem, branch])
+        >>> centres = np.c_[np.zeros(11), np.zeros(11), np.arange(0.5, 6, 0.5)]
+        >>> [(round(b.length, 1), round(b.included_angle)) for b in
+        ...  trace_branches(pts, np.ones(len(pts), bool), centres, np.full(11, 0.15), z_min=2.0)]
+        [(2.0, 44)]
+    """
+    from scipy.spatial import cKDTree
+
+    p = np.asarray(xyz, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"xyz must have shape (n, 3), got {p.shape}")
+    _positive(step=step, thickness=thickness)
+    w = np.asarray(wood)
+    if w.dtype == bool:
+        if w.shape != (len(p),):
+            raise ValueError(f"wood must be a mask of {len(p)} points or indices into them, got shape {w.shape}")
+        w = np.flatnonzero(w)
+    c = np.asarray(stem_centres, dtype=float).reshape(-1, 3)
+    r = np.asarray(stem_radii, dtype=float).ravel()
+    order = np.argsort(c[:, 2])
+    centres = c[order]
+    if kd is None:
+        kd = cKDTree(p)
+    out: list[TracedBranch] = []
+    earlier: list[Any] = []  # the axes of the branches traced so far
+    for seed in branch_seeds(p[w], centres, r[order], z_min=z_min):
+        tracked, th = _track_branch(kd, seed, step, thickness)
+        if len(tracked) < 3:
+            continue
+        axis = np.array([sl.point(centre_radius(sl.xy[piece])[0]) for sl, piece in tracked])
+        if _traced_again(axis, earlier):
+            continue
+        earlier.append(_axis_tree(axis))
+        # the included angle: between the stem's direction where the branch
+        # leaves (from its centres within 0.75 m, or the nearest two: two
+        # neighbouring centres alone tilt it by their jitter) and the
+        # branch's direction there (the seed cluster's axis: the chord to
+        # pieces further out bends with the leaves round them)
+        dz = np.abs(centres[:, 2] - seed.origin[2])
+        t = principal_direction(centres[(dz <= 0.75) | (dz <= np.sort(dz)[1])])
+        angle = float(np.degrees(np.arccos(np.clip(abs(float(t @ seed.direction)), -1.0, 1.0))))
+        ends = axis[-3:]
+        beyond = extent_along(kd, ends[-1], ends[-1] - ends[0]) if np.linalg.norm(ends[-1] - ends[0]) > 0 else 0.0
+        out.append(TracedBranch(seed, tracked, th, axis, angle, float(tracked[-1][0].s + max(beyond, 0.5 * th))))
+    return out
