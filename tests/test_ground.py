@@ -150,6 +150,76 @@ def test_dtm_min_statistic_is_below_mean() -> None:
     assert (low > 0).mean() > 0.95  # the minimum is biased low by noise and in-cell slope
 
 
+def _clipped_plot(rise: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Ground (terrain ``z = rise * y``) scanned on x < 16 m only, under a
+    crown layer 7 to 9 m up from x = 12 m to the cloud's edge at 20 m: past
+    16 m nothing lies under it, as where a clip cut the ground away. At the
+    edge of the grid the PMF's opening keeps such a strip (a window there
+    sees the edge cell repeated), so it passed as terrain. The points, and
+    which are ground."""
+    rng = np.random.default_rng(5)
+    g = rng.uniform([0, 0], [16, 20], (40000, 2))
+    ground = np.c_[g, rise * g[:, 1] + rng.normal(0, 0.01, len(g))]
+    c = rng.uniform([12, 0, 7], [20, 20, 9], (40000, 3))
+    c[:, 2] += rise * c[:, 1]
+    return np.vstack([ground, c]), np.r_[np.ones(len(g), bool), np.zeros(len(c), bool)]
+
+
+@pytest.mark.parametrize("rise", [0.0, 0.5])
+def test_a_crown_with_no_ground_under_it_is_not_terrain(rise: float) -> None:
+    pts, true = _clipped_plot(rise)
+    found = G.classify_ground(pts, slope=max(0.3, rise))
+    assert not (found & ~true).any()  # no crown point is ground
+    assert found[true].mean() > 0.95
+    # and the terrain model runs on under the crown from the ground beside it
+    model = G.dtm(pts[found])
+    xx, yy = np.meshgrid(np.linspace(16.5, 19.5, 4), np.linspace(1, 19, 10))
+    np.testing.assert_allclose(model.height(xx, yy), rise * yy, atol=0.2)
+
+
+def test_a_tree_without_its_ground_stands_on_its_stem_base() -> None:
+    # a tree clipped at its stem's foot, no ground scanned: the PMF takes the
+    # underside of the crown for terrain, with the whole stem below it
+    rng = np.random.default_rng(7)
+    t, z = rng.uniform(0, 2 * np.pi, 30000), rng.uniform(0, 12, 30000)
+    stem = np.c_[10 + 0.3 * np.cos(t), 10 + 0.3 * np.sin(t), z]
+    crown = rng.uniform([3, 3, 12], [17, 17, 15], (80000, 3))  # wider than the largest window
+    pts = np.vstack([stem, crown])
+    found = G.classify_ground(pts)
+    assert found.any() and pts[found, 2].max() < 0.2  # the stem's foot, not the crown
+    model = G.dtm(pts[found])
+    np.testing.assert_allclose(model.height([3.5, 16.5, 10.0], [3.5, 16.5, 10.0]), 0.0, atol=0.2)
+
+
+def test_a_stray_cluster_below_the_ground_is_not_the_terrain() -> None:
+    rng = np.random.default_rng(8)
+    g = rng.uniform(0, 20, (40000, 2))
+    ground = np.c_[g, 0.1 * g[:, 0] + rng.normal(0, 0.01, len(g))]
+    stray = rng.normal([5.0, 5.0, -3.0], 0.1, (200, 3))  # a ghost of multipath, 3 m under
+    pts = np.vstack([ground, stray])
+    found = G.classify_ground(pts)
+    assert found[:len(ground)].mean() > 0.99  # (points under the terrain count as ground, the stray ones too)
+    xx, yy = np.meshgrid(np.linspace(1, 19, 10), np.linspace(1, 19, 10))
+    away = np.hypot(xx - 5.0, yy - 5.0) > 1.0
+    np.testing.assert_allclose(G.dtm(pts[found]).height(xx, yy)[away], 0.1 * xx[away], atol=0.1)
+
+
+def test_the_climb_limit_leaves_steep_terrain_alone(monkeypatch: pytest.MonkeyPatch) -> None:
+    # a 30 degree slope with a 0.9 m step, no canopy: the climb limit (45
+    # degrees between stretches, give or take 1 m) takes nothing from what the PMF finds
+    rng = np.random.default_rng(6)
+    g = rng.uniform(0, 20, (40000, 2))
+    z = np.tan(np.radians(30.0)) * g[:, 0] + 0.9 * (g[:, 1] > 10) + rng.normal(0, 0.01, len(g))
+    pts = np.c_[g, z]
+    found = G.classify_ground(pts, slope=0.6)
+    assert found.mean() > 0.8
+    monkeypatch.setattr(G, "TERRAIN_ROUGHNESS", 1e9)
+    np.testing.assert_array_equal(found, G.classify_ground(pts, slope=0.6))
+    # while on the clipped plot it is what keeps the crown off the ground
+    pts, true = _clipped_plot()
+    assert (G.classify_ground(pts) & ~true).any()
+
+
 # -- use_existing ----------------------------------------------------------
 
 

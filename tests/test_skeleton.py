@@ -95,3 +95,20 @@ def test_build_skeleton_hangs_branches_on_the_stem():
     assert b["s"].iloc[-1] == pytest.approx(1.0)
     assert sk.info[1]["included_angle"] == 45.0
     assert len(sk.cylinders()) == len(sk.nodes) - 1
+
+
+def test_the_tip_follows_the_upper_stem_not_its_last_two_centres():
+    from vdt.skeleton import build_skeleton
+
+    # a stem leaning 10 degrees in x, measured to 8 m of a 20 m tree; its last
+    # centre pulled 15 cm sideways by a branch (17 degrees off the one before)
+    lean = np.tan(np.radians(10.0))
+    tree = pd.Series({"tree_id": 1, "x": 0.0, "y": 0.0, "z": 0.0, "height": 20.0})
+    zs = np.arange(0.5, 8.01, 0.5)
+    rows = [(k, 1, 0, z / np.cos(np.radians(10.0)), "stem", lean * z, 0.0, z, 0.3, True, False)
+            for k, z in enumerate(zs, 1)]
+    rows[-1] = (*rows[-1][:5], lean * 8.0, 0.15, 8.0, *rows[-1][8:])
+    tip = build_skeleton(tree, _sections(rows), step=0.5).nodes.iloc[-1]
+    assert tip["source"] == "inferred" and tip["z"] == pytest.approx(20.0)
+    # on along the stem's line: 12 m more at 10 degrees, give or take the jitter
+    assert tip["x"] == pytest.approx(lean * 20.0, abs=0.5) and abs(tip["y"]) < 1.0

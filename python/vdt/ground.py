@@ -46,6 +46,22 @@ __all__ = [
 GROUND_CLASS = 2
 #: Largest raster any stage builds; beyond it the cell is surely a mistake.
 MAX_CELLS = 100_000_000
+#: Ground cells within :data:`TERRAIN_LINK` (m) of each other whose heights
+#: differ by no more than :data:`TERRAIN_LINK_RISE` times their distance
+#: plus :data:`TERRAIN_STEP` (m) are one stretch of terrain; a stretch that
+#: stands higher or lower off the main one than ``slope`` (the PMF's
+#: steepest terrain) allows, give or take :data:`TERRAIN_ROUGHNESS` (m), is a
+#: crown or a stray cluster, not terrain (:func:`classify_ground`).
+TERRAIN_LINK = 2.0
+TERRAIN_LINK_RISE = 1.0
+TERRAIN_STEP = 0.5
+TERRAIN_ROUGHNESS = 1.0
+#: The largest stretches each tried as the main one.
+TERRAIN_CANDIDATES = 5
+#: Largest share of the points a terrain may leave more than
+#: :data:`TERRAIN_ROUGHNESS` below it (noise, a stray cluster): under a
+#: crown taken for terrain there stand whole stems.
+TERRAIN_MAX_BELOW = 0.01
 #: Points per k-nearest-neighbour query; bounds memory to ~ chunk * (k+1) * 16 bytes.
 _CHUNK = 262_144
 
@@ -294,12 +310,103 @@ def classify_ground(
         surface = opened
         previous = w
 
+    # where the ground is seen in patches, the nearest-cell filling spreads
+    # the lowest point of a crown or of a stray cluster below the ground
+    # over a plateau wider than the windows, which the opening keeps (on
+    # the real LPine1_demo, where 4 % of the cells hold ground, crowns 8 m
+    # up passed as terrain and trees were measured from there): keep the
+    # ground cells that lie on one terrain with the main stretch of it
+    ground_cell, upper, lower = _one_terrain(zmin, ground_cell, cell, slope, flat, xyz[:, 2])
+    if upper is not None:
+        # and under such a plateau the opening is the plateau: the nearest ground there instead
+        off = (surface > upper + TERRAIN_ROUGHNESS) | (surface < lower - TERRAIN_ROUGHNESS)
+        surface = np.where(off, _fill_nearest(zmin, ~ground_cell), surface)
     final = np.where(ground_cell, zmin, surface)
     # Bilinear between cell minima, not the point's own cell minimum: on a
     # slope a cell's far side stands a whole cell's rise above its minimum.
     ref = _bilinear(final, grid.origin, cell, xyz[:, 0], xyz[:, 1])
     mask: BoolArray = (xyz[:, 2] - ref) <= initial_distance
     return mask
+
+
+def _cone(z: FloatArray, seeds: BoolArray, cell: float, rise: float) -> FloatArray:
+    """Per cell, the lowest ``z[c'] + rise * |c - c'|`` over the ``seeds``
+    cells ``c'``: the highest a terrain no steeper than ``rise`` can stand
+    if those cells are ground (distances along 8-connected grid paths, at
+    most 8 % over the straight line)."""
+    from scipy import sparse
+    from scipy.sparse import csgraph
+
+    ny, nx = z.shape
+    n = ny * nx
+    idx = np.arange(n).reshape(ny, nx)
+    a = [idx[:, :-1], idx[:-1, :], idx[:-1, :-1], idx[:-1, 1:]]
+    b = [idx[:, 1:], idx[1:, :], idx[1:, 1:], idx[1:, :-1]]
+    step = [1.0, 1.0, np.sqrt(2.0), np.sqrt(2.0)]
+    src = np.flatnonzero(seeds.ravel())
+    low = float(z.ravel()[src].min())
+    # one source joined to every seed cell by its height above the lowest
+    rows = np.concatenate([x.ravel() for x in a] + [np.full(len(src), n)])
+    cols = np.concatenate([x.ravel() for x in b] + [src])
+    w = np.concatenate([np.full(x.size, rise * cell * st) for x, st in zip(a, step)]
+                       + [np.maximum(z.ravel()[src] - low, 1e-9)])  # a zero weight reads as no edge
+    g = sparse.coo_matrix((w, (rows, cols)), shape=(n + 1, n + 1)).tocsr()
+    d = csgraph.dijkstra(g, directed=False, indices=n)
+    return (d[:n] + low).reshape(ny, nx)
+
+
+def _one_terrain(z: FloatArray, ground: BoolArray, cell: float, slope: float, point_cell: npt.NDArray[np.intp],
+                 point_z: FloatArray) -> tuple[BoolArray, FloatArray | None, FloatArray | None]:
+    """The ground cells on one terrain, and the highest and lowest that
+    terrain can stand in every cell (None, None where all the ground cells
+    are one stretch: nothing to check). ``point_cell`` and ``point_z``: each
+    point's flat cell index and height.
+
+    Ground cells are joined into stretches (:data:`TERRAIN_LINK`,
+    :data:`TERRAIN_LINK_RISE`, :data:`TERRAIN_STEP`). Each of the largest
+    stretches (:data:`TERRAIN_CANDIDATES`) is tried as the main one: with
+    it go the cells no steeper climb than ``slope`` (give or take
+    :data:`TERRAIN_ROUGHNESS`) reaches from it, up or down. A try that
+    leaves more than :data:`TERRAIN_MAX_BELOW` of the points under it is a
+    crown, with stems standing beneath; of the others, the one that keeps
+    the most cells is the terrain (the largest stretch alone will not do:
+    where ground is seen in scraps, a crown's lowest points can make a
+    bigger one than any scrap of the ground). If every try leaves that many
+    under it (a tree whose ground was cut away, its stem standing on its
+    lowest points), the one that leaves the fewest."""
+    from scipy import sparse
+    from scipy.sparse import csgraph
+
+    j, i = np.nonzero(ground)
+    if len(j) < 2:
+        return ground, None, None
+    xy = np.c_[i, j] * cell
+    zz = z[j, i]
+    pairs = cKDTree(xy).query_pairs(TERRAIN_LINK, output_type="ndarray")
+    d = np.linalg.norm(xy[pairs[:, 0]] - xy[pairs[:, 1]], axis=1)
+    on = np.abs(zz[pairs[:, 0]] - zz[pairs[:, 1]]) <= TERRAIN_LINK_RISE * d + TERRAIN_STEP
+    g = sparse.coo_matrix((np.ones(int(on.sum())), (pairs[on, 0], pairs[on, 1])), shape=(len(j), len(j)))
+    n, comp = csgraph.connected_components(g, directed=False)
+    if n == 1:
+        return ground, None, None
+
+    def bounds(cells: BoolArray) -> tuple[FloatArray, FloatArray]:
+        rise = max(slope, 1e-3)  # a flat cone still orders the cells by distance
+        return _cone(z, cells, cell, rise), -_cone(-z, cells, cell, rise)
+
+    tries = []
+    for k in np.argsort(-np.bincount(comp), kind="stable")[:TERRAIN_CANDIDATES]:
+        seeds = np.zeros_like(ground)
+        seeds[j[comp == k], i[comp == k]] = True
+        upper, lower = bounds(seeds)
+        keep = (comp == k) | ((zz <= upper[j, i] + TERRAIN_ROUGHNESS) & (zz >= lower[j, i] - TERRAIN_ROUGHNESS))
+        below = int(np.count_nonzero(point_z < lower.ravel()[point_cell] - TERRAIN_ROUGHNESS))
+        tries.append((below > TERRAIN_MAX_BELOW * len(point_z), below if below > TERRAIN_MAX_BELOW * len(point_z) else 0,
+                      -int(keep.sum()), keep))
+    best = min(tries, key=lambda t: t[:3])[3]
+    out = np.zeros_like(ground)
+    out[j[best], i[best]] = True
+    return (out, *bounds(out))
 
 
 # --------------------------------------------------------------------------

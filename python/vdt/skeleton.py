@@ -21,6 +21,8 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from .pointcloud import principal_direction
+
 __all__ = ["SOURCES", "NODE_COLUMNS", "Skeleton", "build_skeleton"]
 
 FloatArray = npt.NDArray[np.float64]
@@ -141,7 +143,8 @@ def build_skeleton(tree: Any, sections: pd.DataFrame, branches: pd.DataFrame | N
 
     The stem runs from its base on the ground (the ``x, y, z`` of the tree's
     row) through the centre of every stem section, in arc length order, to
-    an inferred tip at the tree's height. A node's radius is half the
+    an inferred tip at the tree's height (on along the direction of the
+    stem's upper half, its last 3 m at least). A node's radius is half the
     section's area-equivalent diameter (so that a frustum holds the measured
     cross-section's area and volumes come out right on lobed or elliptic
     stems, where the girth reads more; the girth diameter if the table has
@@ -211,10 +214,16 @@ def build_skeleton(tree: Any, sections: pd.DataFrame, branches: pd.DataFrame | N
     for p_, s_, r_, so, i_ in zip(P, S, R_arr, SRC, IDS):
         parent = node(parent, 0, 0, np.asarray(p_), float(r_), s_, so, i_)
         stem_ids.append(parent)
-    # an inferred tip at the tree's height, along the last direction
+    # an inferred tip at the tree's height, on along the stem's upper half
+    # (at least its last 3 m): the last two centres alone, pulled about by
+    # branches in the crown, sent tips off metres sideways (on the real
+    # LPine1_demo, 44 degrees from the vertical where the upper half leans 7)
     top = float(tree["height"])
-    last, prev = np.asarray(P[-1]), np.asarray(P[-2]) if len(P) > 1 else base
-    d = last - prev
+    last = np.asarray(P[-1])
+    S_arr = np.array(S)
+    upper = np.asarray(P)[S_arr >= min(S_arr[-1] / 2, S_arr[-1] - 3.0)]
+    d = principal_direction(upper) if len(upper) >= 2 else np.array([0.0, 0.0, 1.0])
+    d = d if d[2] >= 0 else -d
     if np.isfinite(top) and d[2] > 0 and base[2] + top > last[2] + 0.05:
         tip = last + d * ((base[2] + top - last[2]) / d[2])
         node(parent, 0, 0, tip, 0.0, S[-1] + float(np.linalg.norm(tip - last)), "inferred", -1)
