@@ -380,12 +380,30 @@ def _one_terrain(z: FloatArray, ground: BoolArray, cell: float, slope: float, po
     j, i = np.nonzero(ground)
     if len(j) < 2:
         return ground, None, None
-    xy = np.c_[i, j] * cell
     zz = z[j, i]
-    pairs = cKDTree(xy).query_pairs(TERRAIN_LINK, output_type="ndarray")
-    d = np.linalg.norm(xy[pairs[:, 0]] - xy[pairs[:, 1]], axis=1)
-    on = np.abs(zz[pairs[:, 0]] - zz[pairs[:, 1]]) <= TERRAIN_LINK_RISE * d + TERRAIN_STEP
-    g = sparse.coo_matrix((np.ones(int(on.sum())), (pairs[on, 0], pairs[on, 1])), shape=(len(j), len(j)))
+    # neighbouring cells first; then, across gaps, only from the cells at the
+    # edge of a stretch (fewer than eight joined neighbours): on a plot of
+    # dense ground every cell's pairs within the link distance would be tens
+    # of millions
+    ny, nx = ground.shape
+    number = np.full(ground.shape, -1, np.int64)
+    number[j, i] = np.arange(len(j))
+    links = []
+    for dj, di in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        a = number[:ny - dj, max(0, -di):nx - max(0, di)]
+        b = number[dj:, max(0, di):nx - max(0, -di)]
+        both = (a >= 0) & (b >= 0)
+        links.append(np.c_[a[both], b[both]])
+    pairs = np.vstack(links)
+    gap = np.hypot(*(np.c_[i, j][pairs[:, 0]] - np.c_[i, j][pairs[:, 1]]).T) * cell
+    on = np.abs(zz[pairs[:, 0]] - zz[pairs[:, 1]]) <= TERRAIN_LINK_RISE * gap + TERRAIN_STEP
+    pairs = pairs[on]
+    edge = np.flatnonzero(np.bincount(pairs.ravel(), minlength=len(j)) < 8)
+    far = edge[cKDTree(np.c_[i, j][edge] * cell).query_pairs(TERRAIN_LINK, output_type="ndarray")]
+    d = np.hypot(*(np.c_[i, j][far[:, 0]] - np.c_[i, j][far[:, 1]]).T) * cell
+    far = far[np.abs(zz[far[:, 0]] - zz[far[:, 1]]) <= TERRAIN_LINK_RISE * d + TERRAIN_STEP]
+    pairs = np.vstack([pairs, far])
+    g = sparse.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(j), len(j)))
     n, comp = csgraph.connected_components(g, directed=False)
     if n == 1:
         return ground, None, None
