@@ -260,6 +260,18 @@ def classify_ground(
     the last and largest ``dh_k`` (about a metre at the defaults), keeps stem
     bases and low shrubs off the ground.
 
+    Where the ground is seen only in scraps (a clip that cut it away, a
+    cloud whose ground was removed, dense understorey), the filling of empty
+    cells spreads the lowest point of a crown into a plateau the opening
+    keeps. So the cells that stayed ground must lie on one terrain: they
+    are joined into stretches, and a stretch standing higher or lower off
+    the main one than ``slope`` allows, give or take a metre, is dropped
+    (a crown, or a stray cluster under the ground); a terrain that would
+    leave more than 1 % of the points over a metre under it is a crown with
+    stems beneath, and is not taken for the main one (on a tree whose ground
+    was not scanned at all, the stem's foot then is). See
+    :func:`_one_terrain`; a cloud whose ground is one stretch is untouched.
+
     Args:
         cloud: The points (a :class:`~vdt.PointCloud` or an ``(n, 3)`` array, metres).
         cell: Grid cell (m), about the ground point spacing under the
