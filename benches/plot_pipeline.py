@@ -139,7 +139,8 @@ def speed() -> str:
 
 REAL_FILES = ["treels/pine_plot.laz", "spanner/TLS_Clip.laz", "treeiso/LPine1_demo.laz", "treels/square.laz",
               "treels/spruce.laz", "treels/pine.laz", "itsme/buttressed_tree_1_pc.txt",
-              "itsme/buttressed_tree_2_pc.txt", "itsme/pc_tree.txt", "itsme/tree_2_pc.txt"]
+              "itsme/buttressed_tree_2_pc.txt", "itsme/pc_tree.txt", "itsme/tree_2_pc.txt", "spanner/MLS_Clip.laz",
+              "tls_to_fds/test_trunks.laz"]
 
 
 def real() -> str:

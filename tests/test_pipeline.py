@@ -336,3 +336,23 @@ def test_a_section_the_detector_got_into_says_so_and_has_no_sizes():
     assert not row["closed"] and np.isnan(row["area"]) and np.isnan(row["girth_diameter"])
     assert row["error"].startswith("the detector got inside through an opening in the outline")
     assert row["detector_radius"] > 0
+
+
+def test_the_upper_stem_does_not_widen_into_what_it_runs_into():
+    # a 24 cm stem that at 3 m opens into a funnel, a third wider every half
+    # metre (as a sparse stem running into a crown clump or a fork looks):
+    # the tracker's growth limit (half again per slice) alone would follow it
+    rng = np.random.default_rng(4)
+    xy = rng.uniform(-4, 4, (40000, 2))
+    t, z = rng.uniform(0, 2 * np.pi, 60000), rng.uniform(0, 3.0, 60000)
+    stem = np.c_[0.12 * np.cos(t), 0.12 * np.sin(t), z]
+    t, z = rng.uniform(0, 2 * np.pi, 60000), rng.uniform(3.0, 6.0, 60000)
+    r = 0.12 * 1.33 ** ((z - 3.0) / 0.5)
+    funnel = np.c_[r * np.cos(t), r * np.sin(t), z]
+    cloud = vdt.PointCloud(np.vstack([np.c_[xy, rng.normal(0, 0.005, len(xy))], stem, funnel]))
+    res = vdt.measure_plot(cloud, progress=False, method="limit")
+    stem_sections = res.sections[res.sections.kind == "stem"]
+    assert res.trees.dbh.iloc[0] == pytest.approx(0.24, abs=0.01)
+    # no section wider than half again the stem at breast height, and the row says where it stopped
+    assert stem_sections.girth_diameter.max() <= 1.5 * 0.24 + 0.02
+    assert "stem sections stop at 4.0 m: wider there than 1.5 times the stem below" in res.trees.reason.iloc[0]

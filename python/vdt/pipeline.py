@@ -58,6 +58,10 @@ PATH_WOOD_THRESHOLD = 0.15
 #: Values of the per-point ``wood_leaf`` label.
 WOOD_LEAF_CODES = {"not_tree": 0, "leaf": 1, "wood": 2}
 
+#: Above breast height the stem takes no piece wider than this many times
+#: its radius (at breast height or as detected, whichever is larger).
+UPPER_STEM_MAX_WIDENING = 1.5
+
 #: Fewest points of a slice component worth measuring.
 MIN_COMPONENT_POINTS = 10
 
@@ -765,6 +769,7 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
     slices = slicing.cut_slices(p[near], h[near], axis, step=step, thickness=thickness, start=step,
                                 dbh_height=dbh_height, max_radius=2.0 * radius + 0.3)
     last = None
+    dbh_radius = 0.0  # the DBH section's, once measured
     tree_kd: cKDTree | None = None  # all the tree's points: the upper stem's and the branches' tracking
     for sl in slices:
         th = thickness
@@ -780,12 +785,25 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
             piece = slicing.stem_component(sl.xy, groups, radius) if len(sl.xy) else None
         if len(sl.xy) < MIN_COMPONENT_POINTS:
             continue
+        # a stem tapers above breast height: a piece much wider than the
+        # stem there has run into a crown, a fork or a neighbour (on the
+        # real MLS_Clip a 59 cm stem, followed on, grew half again per
+        # slice into sections of 1.5 to 6.4 m); the stem stops below it
+        if (piece is not None and sl.s > dbh_height
+                and slicing.centre_radius(sl.xy[piece])[1] > UPPER_STEM_MAX_WIDENING * max(radius, dbh_radius)):
+            row["reason"] = _join(row["reason"], f"stem sections stop at {sl.s:.1f} m: wider there than "
+                                  f"{UPPER_STEM_MAX_WIDENING:g} times the stem below (a crown, a fork or a neighbour)")
+            break
         add(sl, near, piece, float(axis.height(sl.s)[0]), th, groups=groups)
+        if piece is not None and sl.is_dbh:
+            dbh_radius = stem_nodes[-1][1]
         if piece is not None and not sl.is_dbh:
             last = (sl, *stem_nodes[-1])  # the centre and radius add() just found
     if last is not None:
         sl, start, rad = last
-        for tsl, piece in slicing.track(p[wi], start, sl.tangent, rad, step=step, thickness=thickness, s0=sl.s):
+        widest = UPPER_STEM_MAX_WIDENING * max(radius, dbh_radius)
+        for tsl, piece in slicing.track(p[wi], start, sl.tangent, rad, step=step, thickness=thickness, s0=sl.s,
+                                        max_radius=widest):
             add(tsl, wi, piece, float(tsl.centre[2] - axis.base_z), thickness)
             last = (tsl, *stem_nodes[-1])
         # the upper stem is thin and among leaves, where the wood/leaf score
@@ -796,7 +814,7 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
         everything = np.arange(len(p))
         tree_kd = cKDTree(p)
         for tsl, piece in slicing.track(tree_kd, start, sl.tangent, rad, step=step, thickness=thickness, s0=sl.s,
-                                        max_misses=2):
+                                        max_misses=2, max_radius=widest):
             add(tsl, everything, piece, float(tsl.centre[2] - axis.base_z), thickness)
     if branch_step is not None and len(stem_nodes) >= 2:
         n_stem = len(new_xy)
