@@ -112,3 +112,17 @@ def test_the_tip_follows_the_upper_stem_not_its_last_two_centres():
     assert tip["source"] == "inferred" and tip["z"] == pytest.approx(20.0)
     # on along the stem's line: 12 m more at 10 degrees, give or take the jitter
     assert tip["x"] == pytest.approx(lean * 20.0, abs=0.5) and abs(tip["y"]) < 1.0
+
+
+def test_the_tip_stands_over_the_trees_highest_point_where_known():
+    from vdt.skeleton import build_skeleton
+
+    # measured to 3 m only, leaning 20 degrees there; its top seen 0.5 m off its base at 20 m
+    lean = np.tan(np.radians(20.0))
+    rows = [(k, 1, 0, z, "stem", lean * z, 0.0, z, 0.3, True, False) for k, z in enumerate(np.arange(0.5, 3.01, 0.5), 1)]
+    tree = pd.Series({"tree_id": 1, "x": 0.0, "y": 0.0, "z": 0.0, "height": 20.0, "x_top": 0.5, "y_top": 0.2})
+    tip = build_skeleton(tree, _sections(rows), step=0.5).nodes.iloc[-1]
+    assert (tip["x"], tip["y"], tip["z"]) == pytest.approx((0.5, 0.2, 20.0))
+    # without it, on along the lean: 20 degrees for 17 m more
+    tip = build_skeleton(tree.drop(["x_top", "y_top"]), _sections(rows), step=0.5).nodes.iloc[-1]
+    assert tip["x"] == pytest.approx(lean * 20.0, abs=0.05)

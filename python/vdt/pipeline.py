@@ -83,7 +83,8 @@ class PlotResult:
             diameter), ``dbh_circle`` (a geometric circle fit to the same
             points, for comparison), ``dbh_completeness`` (ideal / medium /
             low), ``dbh_gap_filled``; ``height`` (highest point above the
-            terrain, m); ``crown_base`` (estimated height of the lowest
+            terrain, m) and ``x_top``, ``y_top`` (where that point stands,
+            input coordinates); ``crown_base`` (estimated height of the lowest
             branches, m); ``stem_top`` (highest measured stem section, m of
             arc length); the metrics of the paper's Table 2:
             ``crown_width_ns``, ``crown_width_ew`` (m), ``crown_volume``
@@ -554,7 +555,11 @@ def measure_plot(
         top = np.full(len(stems) + 1, -np.inf)
         np.maximum.at(top, dropped_tree[on], dh)
         for row in tree_rows:
-            row["height"] = float(max(row["height"], top[row["tree_id"]]))
+            if top[row["tree_id"]] > row["height"]:  # a point taken back is its highest
+                mine = np.flatnonzero(dropped_tree[on] == row["tree_id"])
+                k = mine[np.argmax(dh[mine])]
+                row["height"] = float(top[row["tree_id"]])
+                row["x_top"], row["y_top"] = (dropped_xyz[on][k, :2] + offset[:2]).tolist()
             row["n_points"] += int((dropped_tree == row["tree_id"]).sum())
     t = time.perf_counter()
     skeletons = _skeletons_and_tree_metrics(tree_rows, sections, branches, step, branch_step is not None)
@@ -573,7 +578,7 @@ def measure_plot(
 
 
 _TREE_COLUMNS = ["tree_id", "x", "y", "z", "x_dbh", "y_dbh", "dbh", "dbh_area", "dbh_circle", "dbh_completeness",
-                 "dbh_gap_filled", "height", "crown_base", "stem_top", "crown_width_ns", "crown_width_ew",
+                 "dbh_gap_filled", "height", "x_top", "y_top", "crown_base", "stem_top", "crown_width_ns", "crown_width_ew",
                  "crown_volume", "tilt", "tilt_azimuth", "n_branches", "branch_length_mean", "included_angle_mean",
                  "stem_volume", "n_points", "n_wood", "n_sections", "status", "reason"]
 
@@ -662,11 +667,13 @@ def _reattach(points: FloatArray, xyz: FloatArray, tree_id: npt.NDArray[np.int32
 
 def _tree_row(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: FloatArray, wood: npt.NDArray[np.bool_],
               offset: FloatArray) -> dict[str, Any]:
+    top = xyz[idx[np.argmax(height[idx])], :2] + offset[:2] if len(idx) else np.full(2, np.nan)
     return {
         "tree_id": stem.tree_id, "x": np.nan, "y": np.nan, "z": np.nan,
         "x_dbh": stem.x + offset[0], "y_dbh": stem.y + offset[1],
         "dbh": np.nan, "dbh_area": np.nan, "dbh_circle": np.nan, "dbh_completeness": "", "dbh_gap_filled": False,
-        "height": float(height[idx].max()) if len(idx) else np.nan, "crown_base": np.nan, "stem_top": np.nan,
+        "height": float(height[idx].max()) if len(idx) else np.nan, "x_top": float(top[0]), "y_top": float(top[1]),
+        "crown_base": np.nan, "stem_top": np.nan,
         "crown_width_ns": np.nan, "crown_width_ew": np.nan, "crown_volume": np.nan, "tilt": np.nan,
         "tilt_azimuth": np.nan, "n_branches": np.nan, "branch_length_mean": np.nan, "included_angle_mean": np.nan,
         "stem_volume": np.nan,
@@ -675,8 +682,6 @@ def _tree_row(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: Fl
     }
 
 
-#: A traced branch whose axis runs within this distance (m) of an earlier
-#: trace's for more than half its slices is that branch traced again.
 def _trace_branches(p: FloatArray, kd: cKDTree, wood: npt.NDArray[np.intp], stem_nodes: list[tuple[FloatArray, float]],
                     z_min: float, step: float, thickness: float, add: Any, branches: list[dict[str, Any]],
                     tree_id: int, base_z: float) -> None:

@@ -143,8 +143,9 @@ def build_skeleton(tree: Any, sections: pd.DataFrame, branches: pd.DataFrame | N
 
     The stem runs from its base on the ground (the ``x, y, z`` of the tree's
     row) through the centre of every stem section, in arc length order, to
-    an inferred tip at the tree's height (on along the direction of the
-    stem's upper half, its last 3 m at least). A node's radius is half the
+    an inferred tip at the tree's height (over its highest point, if the row
+    has its ``x_top``, ``y_top``; else on along the direction of the stem's
+    upper half, its last 3 m at least). A node's radius is half the
     section's area-equivalent diameter (so that a frustum holds the measured
     cross-section's area and volumes come out right on lobed or elliptic
     stems, where the girth reads more; the girth diameter if the table has
@@ -159,7 +160,7 @@ def build_skeleton(tree: Any, sections: pd.DataFrame, branches: pd.DataFrame | N
 
     Args:
         tree: The tree's row of ``PlotResult.trees`` (``tree_id``, ``x``,
-            ``y``, ``z``, ``height``).
+            ``y``, ``z``, ``height``; ``x_top``, ``y_top`` if known).
         sections: ``PlotResult.sections`` (any trees; this tree's are used).
         branches: ``PlotResult.branches`` (optional).
         step: The slice spacing (m) the run used.
@@ -214,16 +215,21 @@ def build_skeleton(tree: Any, sections: pd.DataFrame, branches: pd.DataFrame | N
     for p_, s_, r_, so, i_ in zip(P, S, R_arr, SRC, IDS):
         parent = node(parent, 0, 0, np.asarray(p_), float(r_), s_, so, i_)
         stem_ids.append(parent)
-    # an inferred tip at the tree's height, on along the stem's upper half
-    # (at least its last 3 m): the last two centres alone, pulled about by
+    # an inferred tip at the tree's height: over its highest point where
+    # the row says where that is, else on along the stem's upper half (at
+    # least its last 3 m). The last two centres alone, pulled about by
     # branches in the crown, sent tips off metres sideways (on the real
-    # LPine1_demo, 44 degrees from the vertical where the upper half leans 7)
+    # LPine1_demo, 44 degrees from the vertical where the upper half leans
+    # 7), and so does any direction run on for 20 m from a stem measured to 3
     top = float(tree["height"])
     last = np.asarray(P[-1])
-    S_arr = np.array(S)
-    upper = np.asarray(P)[S_arr >= min(S_arr[-1] / 2, S_arr[-1] - 3.0)]
-    d = principal_direction(upper) if len(upper) >= 2 else np.array([0.0, 0.0, 1.0])
-    d = d if d[2] >= 0 else -d
+    top_xy = np.array([tree.get("x_top", np.nan), tree.get("y_top", np.nan)], dtype=float)
+    if np.isfinite(top_xy).all():
+        d = np.r_[top_xy, base[2] + top] - last
+    else:
+        S_arr = np.array(S)
+        d = principal_direction(np.asarray(P)[S_arr >= min(S_arr[-1] / 2, S_arr[-1] - 3.0)])
+        d = d if d[2] >= 0 else -d
     if np.isfinite(top) and d[2] > 0 and base[2] + top > last[2] + 0.05:
         tip = last + d * ((base[2] + top - last[2]) / d[2])
         node(parent, 0, 0, tip, 0.0, S[-1] + float(np.linalg.norm(tip - last)), "inferred", -1)
