@@ -710,7 +710,9 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
 
     Below the crown base the stem axis is a smooth fit (:func:`vdt.slicing.stem_axis`);
     above it branches pull such a fit about, so the stem is followed slice
-    by slice instead (:func:`vdt.slicing.track`)."""
+    by slice instead (:func:`vdt.slicing.track`). Above breast height
+    neither takes a piece wider than :data:`UPPER_STEM_MAX_WIDENING` times
+    the stem there: the stem stops below it."""
     p, h = xyz[idx], height[idx]
     cb = _crown_base(p[:, :2], h, stem, band_mid)
     row["crown_base"] = cb
