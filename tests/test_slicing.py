@@ -514,3 +514,5 @@ def test_trace_branches_says_what_is_wrong_with_its_input():
         slicing.trace_branches(pts, np.ones(9, bool), pts, np.ones(10), z_min=0.0)
     with pytest.raises(ValueError, match="step"):
         slicing.trace_branches(pts, np.ones(10, bool), pts, np.ones(10), z_min=0.0, step=0.0)
+    with pytest.raises(ValueError, match="10 stem centres but 3 radii"):
+        slicing.trace_branches(pts, np.ones(10, bool), pts, np.ones(3), z_min=0.0)

@@ -975,6 +975,8 @@ def trace_branches(
         w = np.flatnonzero(w)
     c = np.asarray(stem_centres, dtype=float).reshape(-1, 3)
     r = np.asarray(stem_radii, dtype=float).ravel()
+    if len(c) != len(r):
+        raise ValueError(f"{len(c)} stem centres but {len(r)} radii")
     order = np.argsort(c[:, 2])
     centres = c[order]
     if kd is None:
