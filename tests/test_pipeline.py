@@ -356,3 +356,15 @@ def test_the_upper_stem_does_not_widen_into_what_it_runs_into():
     # no section wider than half again the stem at breast height, and the row says where it stopped
     assert stem_sections.girth_diameter.max() <= 1.5 * 0.24 + 0.02
     assert "stem sections stop at 4.0 m: wider there than 1.5 times the stem below" in res.trees.reason.iloc[0]
+
+
+def test_the_trees_top_is_where_its_highest_point_stands(branched_tree):
+    cloud, _ = branched_tree
+    res = vdt.measure_plot(cloud, progress=False, method="limit")
+    row = res.trees.iloc[0]
+    # the 7 m stem's top (its branches end lower, at 5.4 and 6.2 m)
+    assert row["height"] == pytest.approx(7.0, abs=0.1)
+    assert abs(row["x_top"]) <= 0.13 and abs(row["y_top"]) <= 0.13
+    # and the skeleton's inferred tip stands over it
+    tip = res.skeletons[0].nodes.iloc[-1]
+    assert (tip["x"], tip["y"], tip["z"]) == pytest.approx((row["x_top"], row["y_top"], row["z"] + row["height"]))
