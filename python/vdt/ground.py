@@ -393,6 +393,7 @@ def _one_terrain(z: FloatArray, ground: BoolArray, cell: float, slope: float, po
     if len(j) < 2:
         return ground, None, None
     zz = z[j, i]
+    ij = np.c_[i, j]
     # neighbouring cells first; then, across gaps, only from the cells at the
     # edge of a stretch (fewer than eight joined neighbours): on a plot of
     # dense ground every cell's pairs within the link distance would be tens
@@ -407,12 +408,12 @@ def _one_terrain(z: FloatArray, ground: BoolArray, cell: float, slope: float, po
         both = (a >= 0) & (b >= 0)
         links.append(np.c_[a[both], b[both]])
     pairs = np.vstack(links)
-    gap = np.hypot(*(np.c_[i, j][pairs[:, 0]] - np.c_[i, j][pairs[:, 1]]).T) * cell
+    gap = np.hypot(*(ij[pairs[:, 0]] - ij[pairs[:, 1]]).T) * cell
     on = np.abs(zz[pairs[:, 0]] - zz[pairs[:, 1]]) <= TERRAIN_LINK_RISE * gap + TERRAIN_STEP
     pairs = pairs[on]
     edge = np.flatnonzero(np.bincount(pairs.ravel(), minlength=len(j)) < 8)
-    far = edge[cKDTree(np.c_[i, j][edge] * cell).query_pairs(TERRAIN_LINK, output_type="ndarray")]
-    d = np.hypot(*(np.c_[i, j][far[:, 0]] - np.c_[i, j][far[:, 1]]).T) * cell
+    far = edge[cKDTree(ij[edge] * cell).query_pairs(TERRAIN_LINK, output_type="ndarray")]
+    d = np.hypot(*(ij[far[:, 0]] - ij[far[:, 1]]).T) * cell
     far = far[np.abs(zz[far[:, 0]] - zz[far[:, 1]]) <= TERRAIN_LINK_RISE * d + TERRAIN_STEP]
     pairs = np.vstack([pairs, far])
     g = sparse.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(j), len(j)))

@@ -552,15 +552,20 @@ def measure_plot(
     if (dropped_tree > 0).any():
         on = dropped_tree > 0
         dh = dropped_xyz[on, 2] - g.dtm.height(dropped_xyz[on, 0], dropped_xyz[on, 1])
+        on_tree, on_xy = dropped_tree[on], dropped_xyz[on, :2]
+        # each tree's highest point taken back: the last of its points in height order
+        order = np.lexsort((dh, on_tree))
+        last = order[np.r_[on_tree[order][1:] != on_tree[order][:-1], True]]
         top = np.full(len(stems) + 1, -np.inf)
-        np.maximum.at(top, dropped_tree[on], dh)
+        top[on_tree[last]] = dh[last]
+        top_xy = np.zeros((len(stems) + 1, 2))
+        top_xy[on_tree[last]] = on_xy[last] + offset[:2]
+        taken = np.bincount(on_tree, minlength=len(stems) + 1)
         for row in tree_rows:
             if top[row["tree_id"]] > row["height"]:  # a point taken back is its highest
-                mine = np.flatnonzero(dropped_tree[on] == row["tree_id"])
-                k = mine[np.argmax(dh[mine])]
                 row["height"] = float(top[row["tree_id"]])
-                row["x_top"], row["y_top"] = (dropped_xyz[on][k, :2] + offset[:2]).tolist()
-            row["n_points"] += int((dropped_tree == row["tree_id"]).sum())
+                row["x_top"], row["y_top"] = top_xy[row["tree_id"]].tolist()
+            row["n_points"] += int(taken[row["tree_id"]])
     t = time.perf_counter()
     skeletons = _skeletons_and_tree_metrics(tree_rows, sections, branches, step, branch_step is not None)
     timings["skeleton"] = round(time.perf_counter() - t, 3)
@@ -748,17 +753,19 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
 
     def add(sl: slicing.Slice, point_index: npt.NDArray[np.intp], piece: npt.NDArray[np.intp] | None,
             axis_height: float, th: float, branch_id: int = 0,
-            groups: list[npt.NDArray[np.intp]] | None = None) -> None:
+            groups: list[npt.NDArray[np.intp]] | None = None,
+            fit: tuple[FloatArray, float] | None = None) -> None:
         """Queues a slice's piece (the stem's, or branch ``branch_id``'s) for
         the tape; in a stem slice the other components (``groups``, found
-        here unless given) too, as cuts."""
+        here unless given) too, as cuts. ``fit``: the stem piece's
+        :func:`vdt.slicing.centre_radius`, if already known."""
         in_piece = np.zeros(len(sl.xy), bool)
         pieces: list[tuple[str, npt.NDArray[np.intp]]] = []
         if piece is not None:
             in_piece[piece] = True
             pieces.append(("stem" if branch_id == 0 else "branch", piece))
             if branch_id == 0:
-                c2, rad = slicing.centre_radius(sl.xy[piece])
+                c2, rad = slicing.centre_radius(sl.xy[piece]) if fit is None else fit
                 stem_nodes.append((sl.point(c2), rad))
         if branch_id == 0:
             pieces += [("cut", g) for g in (slicing.components(sl.xy) if groups is None else groups)
@@ -796,12 +803,12 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
         # stem there has run into a crown, a fork or a neighbour (on the
         # real MLS_Clip a 59 cm stem, followed on, grew half again per
         # slice into sections of 1.5 to 6.4 m); the stem stops below it
-        if (piece is not None and sl.s > dbh_height
-                and slicing.centre_radius(sl.xy[piece])[1] > UPPER_STEM_MAX_WIDENING * max(radius, dbh_radius)):
+        fit = slicing.centre_radius(sl.xy[piece]) if piece is not None else None
+        if fit is not None and sl.s > dbh_height and fit[1] > UPPER_STEM_MAX_WIDENING * max(radius, dbh_radius):
             row["reason"] = _join(row["reason"], f"stem sections stop at {sl.s:.1f} m: wider there than "
                                   f"{UPPER_STEM_MAX_WIDENING:g} times the stem below (a crown, a fork or a neighbour)")
             break
-        add(sl, near, piece, float(axis.height(sl.s)[0]), th, groups=groups)
+        add(sl, near, piece, float(axis.height(sl.s)[0]), th, groups=groups, fit=fit)
         if piece is not None and sl.is_dbh:
             dbh_radius = stem_nodes[-1][1]
         if piece is not None and not sl.is_dbh:
