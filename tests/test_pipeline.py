@@ -2,6 +2,7 @@
 its behaviour on bad input and on trees that fail."""
 
 import json
+import os
 import re
 
 import laspy
@@ -12,6 +13,7 @@ import pytest
 import vdt
 from vdt import pipeline
 from vdt.cli import main
+from vdt.export import atomic_path
 from vdt.synthetic import plot
 
 
@@ -103,6 +105,24 @@ def test_write_outputs_whole(scan, result, tmp_path):
     assert np.array_equal(np.asarray(las["vdt_tree_id"]), result.labels["tree_id"])
     assert np.array_equal(np.asarray(las["wood_leaf"]), result.labels["wood_leaf"])
     assert not list(tmp_path.glob(".*"))  # no temporary files left
+    umask = os.umask(0)
+    os.umask(umask)
+    for path in paths.values():  # as a plain write leaves them, not owner-only like a temporary file
+        assert path.stat().st_mode & 0o777 == 0o666 & ~umask, path
+
+
+def test_atomic_path_replaces_whole_or_leaves_the_old_file(tmp_path):
+    target = tmp_path / "t.csv"
+    target.write_text("old")
+    target.chmod(0o640)
+    with pytest.raises(RuntimeError):
+        with atomic_path(target) as tmp:
+            tmp.write_text("half")
+            raise RuntimeError("disk full")
+    assert target.read_text() == "old" and list(tmp_path.iterdir()) == [target]
+    with atomic_path(target) as tmp:
+        tmp.write_text("new")
+    assert target.read_text() == "new" and target.stat().st_mode & 0o777 == 0o640  # its own mode kept
 
 
 def test_cli_measure_on_a_laz_copies_records_and_adds_labels(scan, tmp_path, capsys):
