@@ -223,6 +223,16 @@ def test_short_stems_are_rejected_not_trees():
     assert (res.labels["tree_id"][-len(stump):] == 0).all()
 
 
+def _tube(rng, p0, d, r, length, n):
+    """``n`` points on the surface of a tube of radius ``r`` from ``p0`` along ``d``."""
+    d = np.asarray(d, float) / np.linalg.norm(d)
+    a = np.cross(d, [0.0, 0.0, 1.0] if abs(d[2]) < 0.9 else [1.0, 0.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(d, a)
+    t, s = rng.uniform(0, 2 * np.pi, n), rng.uniform(0, length, n)
+    return np.asarray(p0) + np.outer(s, d) + r * (np.outer(np.cos(t), a) + np.outer(np.sin(t), b))
+
+
 @pytest.fixture(scope="module")
 def branched_tree():
     """A 7 m stem of 24 cm with two 2 m branches of 7 cm at 45 degrees,
@@ -233,12 +243,7 @@ def branched_tree():
     rng = np.random.default_rng(3)
 
     def tube(p0, d, r, length, n):
-        d = np.asarray(d, float) / np.linalg.norm(d)
-        a = np.cross(d, [0.0, 0.0, 1.0] if abs(d[2]) < 0.9 else [1.0, 0.0, 0.0])
-        a /= np.linalg.norm(a)
-        b = np.cross(d, a)
-        t, s = rng.uniform(0, 2 * np.pi, n), rng.uniform(0, length, n)
-        return np.asarray(p0) + np.outer(s, d) + r * (np.outer(np.cos(t), a) + np.outer(np.sin(t), b))
+        return _tube(rng, p0, d, r, length, n)
 
     xy = rng.uniform(-4, 4, (40000, 2))
     parts = [np.c_[xy, rng.normal(0, 0.005, len(xy))], tube([0, 0, 0], [0, 0, 1], 0.12, 7.0, 80000)]
@@ -264,6 +269,34 @@ def test_branches_traced_on_request(branched_tree):
     sec = res.sections
     assert set(sec[sec.kind == "branch"]["branch_id"]) == {1, 2}
     assert (sec[sec.kind == "stem"]["branch_id"] == 0).all()
+
+
+def test_traced_branches_keep_their_far_ends_where_crowns_interlock():
+    """Tree A's branch (from 4 m, 60 degrees off the vertical, 4 m long)
+    runs over the top of tree B's stem, 2 m away, and on. The paths give
+    its far end to B (up B's stem, across where they touch); traced from
+    A's stem and followed on through the plot's points, it is A's."""
+    rng = np.random.default_rng(8)
+    xy = rng.uniform(-3, 6, (60000, 2))
+    d = np.array([np.sin(np.radians(60)), 0.0, np.cos(np.radians(60))])
+    branch = _tube(rng, [0, 0, 4.0], d, 0.035, 4.0, 30000)
+    branch = branch[np.hypot(branch[:, 0], branch[:, 1]) > 0.12]
+    parts = [np.c_[xy, rng.normal(0, 0.005, len(xy))], _tube(rng, [0, 0, 0], [0, 0, 1], 0.12, 7.0, 80000),
+             _tube(rng, [2.0, 0, 0], [0, 0, 1], 0.12, 5.05, 60000), branch]
+    cloud = vdt.PointCloud(np.vstack(parts))
+    n0 = sum(len(q) for q in parts[:3])
+    far = n0 + np.flatnonzero(branch[:, 0] > 2.6)
+    plain = vdt.measure_plot(cloud, progress=False, method="limit")
+    traced = vdt.measure_plot(cloud, progress=False, method="limit", branch_step=0.25)
+    a_id = int(traced.trees.sort_values("x").tree_id.iloc[0])
+    assert len(plain.trees) == len(traced.trees) == 2
+    assert (plain.labels["tree_id"][far] == a_id).mean() < 0.2  # what the paths alone get wrong
+    assert (traced.labels["tree_id"][far] == a_id).mean() > 0.9
+    assert traced.params["branch_reach"]["n_known"] > 0
+    a = traced.trees.set_index("tree_id").loc[a_id]
+    assert a["crown_width_ew"] == pytest.approx(0.12 + branch[:, 0].max(), abs=0.15)
+    b = traced.branches[traced.branches.tree_id == a_id]
+    assert len(b) == 1 and b["length"].iloc[0] == pytest.approx(4.0, rel=0.1)
 
 
 def test_a_stem_without_an_axis_fails_in_plain_words(branched_tree, monkeypatch):

@@ -222,3 +222,38 @@ def test_followed_stems_keep_their_own_above_a_crossing():
     assert (followed.tree_id[upper_b] == b_id).mean() > 0.9
     assert followed.params["follow_stems"] and followed.params["n_followed"] > 0
     assert grown.params["n_followed"] == 0
+
+
+def test_known_points_are_their_trees_seeds():
+    """Tree A's branch runs over the top of tree B's stem and on: along wood
+    too, its far end is nearer B (up B's stem, across where they touch).
+    Known to be A's (as a branch followed out from A's stem would tell),
+    the far end is A's; points both trees claim count for neither."""
+    rng = np.random.default_rng(5)
+    a_stem = cylinder(0.0, 0.0, 0.1, 0.0, 3.6, 20000, rng)
+    b_stem = cylinder(2.0, 0.0, 0.1, 0.0, 3.55, 18000, rng)
+    x = rng.uniform(0.1, 4.0, 12000)
+    t = rng.uniform(0, 2 * np.pi, len(x))
+    branch = np.c_[x, 0.03 * np.cos(t), 3.5 + 0.03 * np.sin(t)]  # A's, at 3.5 m, 4 m long
+    pts = np.vstack([a_stem, b_stem, branch])
+    wood = np.ones(len(pts), bool)
+    found = detect_stems(pts, pts[:, 2])
+    assert len(found.stems) == 2
+    a_id = min(found.stems, key=lambda s: s.x).tree_id
+    b_id = max(found.stems, key=lambda s: s.x).tree_id
+    in_branch = np.arange(len(pts)) >= len(a_stem) + len(b_stem)
+    far = in_branch & (pts[:, 0] > 2.8)
+    plain = segment_trees(pts, pts[:, 2], found, wood=wood)
+    assert (plain.tree_id[far] == b_id).mean() > 0.95  # what paths alone get wrong
+    traced = np.flatnonzero(in_branch & (pts[:, 0] > 1.0))
+    seeded = segment_trees(pts, pts[:, 2], found, wood=wood, known={a_id: traced})
+    assert (seeded.tree_id[far] == a_id).mean() > 0.99
+    assert (seeded.tree_id[:len(a_stem)] == a_id).mean() > 0.99
+    assert (seeded.tree_id[len(a_stem):len(a_stem) + len(b_stem)] == b_id).mean() > 0.95
+    assert seeded.params["n_known"] > 0 and plain.params["n_known"] == 0
+    both = segment_trees(pts, pts[:, 2], found, wood=wood, known={a_id: traced, b_id: traced})
+    assert both.params["n_known"] == 0 and np.array_equal(both.tree_id, plain.tree_id)
+    with pytest.raises(ValueError, match="not one of the stems"):
+        segment_trees(pts, pts[:, 2], found, known={99: traced})
+    with pytest.raises(ValueError, match="indices into the"):
+        segment_trees(pts, pts[:, 2], found, known={a_id: [len(pts)]})

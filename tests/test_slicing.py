@@ -516,3 +516,29 @@ def test_trace_branches_says_what_is_wrong_with_its_input():
         slicing.trace_branches(pts, np.ones(10, bool), pts, np.ones(10), z_min=0.0, step=0.0)
     with pytest.raises(ValueError, match="10 stem centres but 3 radii"):
         slicing.trace_branches(pts, np.ones(10, bool), pts, np.ones(3), z_min=0.0)
+
+
+def test_follow_on_reaches_a_branch_end_beyond_the_trees_points_and_stops_there():
+    """A 3 m branch, 5 cm thick, of which the tree holds the first 1.5 m;
+    beside it a neighbour's clump of leaves, and another 0.4 m past its
+    end. Followed on through all points, it reaches the end and takes
+    neither clump."""
+    rng = np.random.default_rng(2)
+    d = np.array([np.sin(np.radians(60)), 0.0, np.cos(np.radians(60))])
+    a = np.array([np.cos(np.radians(60)), 0.0, -np.sin(np.radians(60))])
+    b = np.cross(d, a)
+    s, t = rng.uniform(0, 3.0, 30000), rng.uniform(0, 2 * np.pi, 30000)
+    branch = np.outer(s, d) + 0.025 * (np.outer(np.cos(t), a) + np.outer(np.sin(t), b))
+    beside = 2.2 * d + 0.3 * b + rng.normal(0, 0.05, (5000, 3))
+    beyond = 3.6 * d + rng.normal(0, 0.05, (5000, 3))
+    plot_points = np.vstack([branch, beside, beyond])
+    first = slicing.track(branch[s < 1.5], [0.0, 0.0, 0.0], d, 0.025, step=0.25, thickness=0.05)
+    assert 1.0 <= first[-1][0].s <= 1.5
+    traced = slicing.TracedBranch(None, first, 0.05, np.zeros((0, 3)), 30.0, first[-1][0].s)
+    more = slicing.follow_on(plot_points, traced)
+    ends = np.array([sl.point(slicing.centre_radius(sl.xy[piece])[0]) for sl, piece in more])
+    assert more[-1][0].s == pytest.approx(3.0, abs=0.25)
+    assert np.linalg.norm(np.cross(ends, d), axis=1).max() < 0.01  # on the branch's line
+    taken = np.concatenate([sl.index[piece] for sl, piece in more])
+    assert taken.max() < len(branch)  # none of the clumps
+    assert slicing.follow_on(plot_points, slicing.TracedBranch(None, [], 0.05, np.zeros((0, 3)), 0.0, 0.0)) == []

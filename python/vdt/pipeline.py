@@ -474,9 +474,26 @@ def measure_plot(
     det = detect_stems(xyz, height, band=band, seed=seed)
     seg = segment_trees(xyz, height, det, exclude=g.ground, wood=path_wood, leaf_cost=leaf_cost, voxel=voxel,
                         max_gap=max_gap, float_gap=float_gap)
+    stems, tree_of, short = _drop_short(det.stems, seg.tree_id, height, min_tree_height)
+    band_mid = 0.5 * (band[0] + band[1])
+    slice_options = dict(band_mid=band_mid, step=step, thickness=thickness, max_thickness=max_thickness,
+                         dbh_height=dbh_height, branch_step=branch_step)
+    if branch_step is not None and stems:
+        # where crowns interlock, a tree's branches are followed on through
+        # the plot's points past where its share of them stops, and the
+        # points so reached are the tree's in a second segmentation
+        t_reach = time.perf_counter()
+        first = _slice_trees(stems, tree_of, xyz, height, wood & (tree_of > 0), offset, slice_options,
+                             show, "branches")
+        known = _branch_reach(first, xyz, np.flatnonzero(~g.ground), branch_step, thickness)
+        seg = segment_trees(xyz, height, det, exclude=g.ground, wood=path_wood, leaf_cost=leaf_cost, voxel=voxel,
+                            max_gap=max_gap, float_gap=float_gap, known=known)
+        stems, tree_of, short = _drop_short(det.stems, seg.tree_id, height, min_tree_height)
+        params["branch_reach"] = {"n_known": seg.params["n_known"], "n_trees": len(known)}
+        timings["branch_reach"] = round(time.perf_counter() - t_reach, 3)
+        del first, known
     del path_wood
     params["detection"], params["segmentation"] = det.params, seg.params
-    stems, tree_of, short = _drop_short(det.stems, seg.tree_id, height, min_tree_height)
     wood &= tree_of > 0
     # the outlier filter is there for the ground's sake; sparse twig tips and
     # crown tops it dropped still belong to the tree they touch
@@ -485,32 +502,8 @@ def measure_plot(
     t = stage("segmentation", t)
 
     # --- per tree: axis, slices, components -----------------------------
-    band_mid = 0.5 * (band[0] + band[1])
-    order = np.argsort(tree_of, kind="stable")
-    bounds = np.searchsorted(tree_of[order], np.arange(len(stems) + 2))
-    tree_rows: list[dict[str, Any]] = []
-    jobs_xy: list[FloatArray] = []
-    jobs_meta: list[dict[str, Any]] = []
-    slice_members: list[npt.NDArray[np.intp]] = []
-    branch_rows: list[dict[str, Any]] = []
-    for stem in tqdm(stems, desc="trees", unit="tree", disable=not show, leave=False):
-        idx = order[bounds[stem.tree_id]:bounds[stem.tree_id + 1]]
-        row = _tree_row(stem, idx, xyz, height, wood, offset)
-        try:
-            _slice_tree(stem, idx, xyz, height, wood, offset, band_mid, step, thickness, max_thickness, dbh_height,
-                        row, jobs_xy, jobs_meta, slice_members, branch_step, branch_rows)
-        except _TreeFailure as e:
-            row["status"], row["reason"] = "failed", str(e)
-        except Exception as e:  # one bad tree must not cost the plot: record it, go on
-            row["status"], row["reason"] = "failed", f"{type(e).__name__}: {e}"
-        try:
-            cb = row["crown_base"] if np.isfinite(row["crown_base"]) else _crown_base(
-                xyz[idx, :2], height[idx], stem, band_mid)
-            cm = crown_metrics(xyz[idx], height[idx], cb)
-            row.update({k: cm[k] for k in ("crown_width_ns", "crown_width_ew", "crown_volume")})
-        except Exception as e:  # the tree keeps its other measurements
-            row["reason"] = _join(row["reason"], f"crown metrics failed: {e}")
-        tree_rows.append(row)
+    tree_rows, jobs_xy, jobs_meta, slice_members, branch_rows = _slice_trees(
+        stems, tree_of, xyz, height, wood, offset, slice_options, show, "trees")
     for m, members in zip(jobs_meta, slice_members):
         if m["kind"] == "stem":  # a stem section's points are wood, whatever their score
             wood[members] = True
@@ -586,6 +579,95 @@ _TREE_COLUMNS = ["tree_id", "x", "y", "z", "x_dbh", "y_dbh", "dbh", "dbh_area", 
                  "dbh_gap_filled", "height", "x_top", "y_top", "crown_base", "stem_top", "crown_width_ns", "crown_width_ew",
                  "crown_volume", "tilt", "tilt_azimuth", "n_branches", "branch_length_mean", "included_angle_mean",
                  "stem_volume", "n_points", "n_wood", "n_sections", "status", "reason"]
+
+
+def _slice_trees(stems: list[Stem], tree_of: npt.NDArray[np.int32], xyz: FloatArray, height: FloatArray,
+                 wood: npt.NDArray[np.bool_], offset: FloatArray, options: dict[str, Any], show: bool, desc: str,
+                 ) -> tuple[list[dict[str, Any]], list[FloatArray], list[dict[str, Any]], list[npt.NDArray[np.intp]],
+                            list[dict[str, Any]]]:
+    """Every tree's row, crown metrics and slices (:func:`_slice_tree`):
+    the rows, the slices' points and descriptions for the tape, their
+    points' rows of ``xyz``, and the traced branches' rows."""
+    from tqdm.auto import tqdm
+
+    order = np.argsort(tree_of, kind="stable")
+    bounds = np.searchsorted(tree_of[order], np.arange(len(stems) + 2))
+    tree_rows: list[dict[str, Any]] = []
+    jobs_xy: list[FloatArray] = []
+    jobs_meta: list[dict[str, Any]] = []
+    slice_members: list[npt.NDArray[np.intp]] = []
+    branch_rows: list[dict[str, Any]] = []
+    for stem in tqdm(stems, desc=desc, unit="tree", disable=not show, leave=False):
+        idx = order[bounds[stem.tree_id]:bounds[stem.tree_id + 1]]
+        row = _tree_row(stem, idx, xyz, height, wood, offset)
+        try:
+            _slice_tree(stem, idx, xyz, height, wood, offset, options["band_mid"], options["step"],
+                        options["thickness"], options["max_thickness"], options["dbh_height"],
+                        row, jobs_xy, jobs_meta, slice_members, options["branch_step"], branch_rows)
+        except _TreeFailure as e:
+            row["status"], row["reason"] = "failed", str(e)
+        except Exception as e:  # one bad tree must not cost the plot: record it, go on
+            row["status"], row["reason"] = "failed", f"{type(e).__name__}: {e}"
+        try:
+            cb = row["crown_base"] if np.isfinite(row["crown_base"]) else _crown_base(
+                xyz[idx, :2], height[idx], stem, options["band_mid"])
+            cm = crown_metrics(xyz[idx], height[idx], cb)
+            row.update({k: cm[k] for k in ("crown_width_ns", "crown_width_ew", "crown_volume")})
+        except Exception as e:  # the tree keeps its other measurements
+            row["reason"] = _join(row["reason"], f"crown metrics failed: {e}")
+        tree_rows.append(row)
+    return tree_rows, jobs_xy, jobs_meta, slice_members, branch_rows
+
+
+def _branch_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.intp], step: float,
+                  thickness: float) -> dict[int, npt.NDArray[np.intp]]:
+    """The points each tree's traced branches reach (``first``: a
+    :func:`_slice_trees` with branch tracing): their slices' pieces, and
+    their pieces followed on through the plot's points ``free`` (the rows
+    of ``xyz`` not ground) past the tree's (:func:`vdt.slicing.follow_on`).
+
+    On three simulated plots of each age (30 trees per age; stages before
+    the segmentation cached) these points as seeds of a second segmentation
+    put more crown widths within 0.3 m (E-W 70 to 77 %, 47 to 60 %, 40 to
+    43 % at 5, 10, 20 years; N-S 53 to 70 %, 60 to 67 %, 67 to 77 %), and
+    heights within 0.2 m 57 to 60 % at 10 years, the others as they were."""
+    _, _, jobs_meta, slice_members, branch_rows = first
+    if not branch_rows:
+        return {}
+    pieces: dict[tuple[int, int], list[npt.NDArray[np.intp]]] = {}
+    for m, members in zip(jobs_meta, slice_members):
+        if m["kind"] == "branch":
+            pieces.setdefault((m["tree_id"], m["branch_id"]), []).append(members)
+    kd = cKDTree(xyz[free])
+    axes = []
+    for b in branch_rows:
+        more = slicing.follow_on(kd, b["traced"], step=step, thickness=thickness)
+        pieces.setdefault((b["tree_id"], b["branch_id"]), []).extend(free[sl.index[piece]] for sl, piece in more)
+        axes.append(np.vstack([b["traced"].axis] + [sl.point(slicing.centre_radius(sl.xy[piece])[0])
+                                                     for sl, piece in more]))
+    known: dict[int, list[npt.NDArray[np.intp]]] = {}
+    for b, passing in zip(branch_rows, _passing_branches(branch_rows, axes)):
+        if not passing:
+            known.setdefault(b["tree_id"], []).extend(pieces.get((b["tree_id"], b["branch_id"]), []))
+    return {t: np.unique(np.concatenate(v)) for t, v in known.items() if v}
+
+
+def _passing_branches(rows: list[dict[str, Any]], axes: list[FloatArray]) -> list[bool]:
+    """Which traced branches (``rows``, their ``axes`` followed on) are a
+    neighbour's branch passing the tree's stem: a branch that touches
+    another tree's stem gives that tree a seed where they touch, and its
+    trace starts on the branch's own trace from the other tree and runs
+    along it (:func:`vdt.slicing.trace_branches`' test of a second trace).
+    Where two traces start on each other, neither is sure."""
+    trees = [slicing._axis_tree(a) for a in axes]
+    out = []
+    for i, (row, axis) in enumerate(zip(rows, axes)):
+        out.append(any(
+            rows[j]["tree_id"] != row["tree_id"]
+            and float(trees[j].query(axis[0])[0]) <= slicing.SAME_BRANCH_DISTANCE
+            and slicing._traced_again(axis, [trees[j]])
+            for j in range(len(rows))))
+    return out
 
 
 def _drop_short(stems: list[Stem], tree_id: npt.NDArray[np.int32], height: FloatArray,
@@ -702,7 +784,8 @@ def _trace_branches(p: FloatArray, kd: cKDTree, wood: npt.NDArray[np.intp], stem
         for tsl, piece in b.slices:
             add(tsl, everything, piece, float(tsl.centre[2] - base_z), b.thickness, branch_id=bid)
         branches.append({"tree_id": tree_id, "branch_id": bid, "origin": b.seed.origin, "direction": b.seed.direction,
-                         "included_angle": b.included_angle, "length": b.length, "n_sections": len(b.slices)})
+                         "included_angle": b.included_angle, "length": b.length, "n_sections": len(b.slices),
+                         "traced": b})
 
 
 def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: FloatArray,

@@ -25,6 +25,7 @@ Example:
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -325,6 +326,7 @@ def segment_trees(
     float_gap: float = 1.5,
     report_height: float = 2.0,
     follow_stems: bool = True,
+    known: Mapping[int, npt.ArrayLike] | None = None,
 ) -> Segmentation:
     """Gives every point to a tree by shortest paths from the detected stems.
 
@@ -389,6 +391,11 @@ def segment_trees(
             cut-off cluster floats.
         follow_stems: Follow each stem up before growing the paths (see
             above); False grows them from the band's seeds alone.
+        known: Points known to be a tree's, by its ``tree_id``: indices
+            into ``xyz``, e.g. the far ends of branches followed out from its
+            stem (see :func:`vdt.pipeline.measure_plot`'s ``branch_step``).
+            They are seeds too, starting at their height above the band's
+            middle like a followed stem's; a cell two trees know is neither's.
 
     Raises:
         ValueError: Bad shapes, NaN, non-positive sizes, a mask of the wrong length.
@@ -419,7 +426,7 @@ def segment_trees(
                                   leaf_cost=leaf_cost if is_wood is not None else None, follow_stems=follow_stems)
     kept = np.flatnonzero(keep)
     if len(kept) == 0 or not stem_list:
-        params.update(n_cells=0, n_bridged=0, n_bridged_floating=0, n_followed=0)
+        params.update(n_cells=0, n_bridged=0, n_bridged_floating=0, n_followed=0, n_known=0)
         return Segmentation(tree_id, path_length, _report(p, h, kept, np.zeros(len(kept), bool), voxel,
                                                           report_height), params)
     cells, inverse = voxelise(p[kept], voxel)
@@ -465,6 +472,16 @@ def segment_trees(
         seed_tree.append(ft[free])
         seed_cost.append(fd[free])
         n_followed = int(free.sum())
+    n_known = 0
+    if known:
+        kc, kt, kz = _known_cells(known, pos, inverse, cells, stem_list, band_z, len(p))
+        free = ~np.isin(kc, np.fromiter(taken, np.int64, len(taken)))
+        if n_followed:  # a followed stem's cells stay its own
+            free &= ~np.isin(kc, seed_cells[-1])
+        seed_cells.append(kc[free])
+        seed_tree.append(kt[free])
+        seed_cost.append(kz[free])
+        n_known = int(free.sum())
     sc = np.concatenate(seed_cells) if seed_cells else np.zeros(0, np.int64)
     st = np.concatenate(seed_tree) if seed_tree else np.zeros(0, np.int32)
     cell_tree = np.full(len(cells), UNASSIGNED, np.int32)
@@ -508,7 +525,7 @@ def segment_trees(
     tree_id[kept] = cell_tree[inverse]
     path_length[kept] = cell_dist[inverse]
     params.update(n_cells=int(len(cells)), n_edges=int(len(pairs)), n_bridged=int(n_bridged),
-                  n_bridged_floating=int(n_floating), n_followed=n_followed)
+                  n_bridged_floating=int(n_floating), n_followed=n_followed, n_known=n_known)
     unassigned_mask = cell_tree[inverse] == UNASSIGNED
     return Segmentation(tree_id, path_length, _report(p, h, kept, unassigned_mask, voxel, report_height), params)
 
@@ -573,6 +590,34 @@ def _follow_stems(p: FloatArray, kept: npt.NDArray[np.intp], inverse: npt.NDArra
     c, t, d = c[first], t[first], d[first]
     shared = np.isin(c, c[np.r_[False, c[1:] == c[:-1]]])
     return c[~shared], t[~shared], d[~shared]
+
+
+def _known_cells(known: Mapping[int, npt.ArrayLike], pos: npt.NDArray[np.int64], inverse: npt.NDArray[np.int64],
+                 cells: FloatArray, stems: list[Stem], band_z: list[float], n: int,
+                 ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int32], FloatArray]:
+    """The graph cells of the points ``known`` to be each tree's (``pos``:
+    each point's row among the kept points, -1 if left out), their trees,
+    and their rise above the tree's band middle (m). A cell two trees know
+    is left out."""
+    ids = np.array([s.tree_id for s in stems])
+    cells_of, trees_of = [], []
+    for tid, index in known.items():
+        if tid not in ids:
+            raise ValueError(f"known points of tree {tid}, which is not one of the stems")
+        k = np.asarray(index, dtype=np.int64).ravel()
+        if len(k) and (k.min() < 0 or k.max() >= n):
+            raise ValueError(f"known points of tree {tid} must be indices into the {n} points")
+        c = np.unique(inverse[pos[k][pos[k] >= 0]])
+        cells_of.append(c)
+        trees_of.append(np.full(len(c), tid, np.int32))
+    c = np.concatenate(cells_of) if cells_of else np.zeros(0, np.int64)
+    t = np.concatenate(trees_of) if trees_of else np.zeros(0, np.int32)
+    seen, counts = np.unique(c, return_counts=True)
+    one = np.isin(c, seen[counts == 1])
+    c, t = c[one], t[one]
+    z0 = np.asarray(band_z)[np.argsort(ids)][np.searchsorted(np.sort(ids), t)]
+    rise = np.maximum(cells[c, 2] - z0, 0.0)
+    return c, t, rise
 
 
 def _bridge(cells: FloatArray, cell_tree: npt.NDArray[np.int32], cell_dist: FloatArray, lost: npt.NDArray[np.intp],

@@ -23,7 +23,7 @@ from numpy.polynomial import Polynomial
 from .pointcloud import points_and_heights, principal_direction
 
 __all__ = ["StemAxis", "Slice", "BranchSeed", "TracedBranch", "stem_axis", "cut_slices", "components", "stem_component",
-           "centre_radius", "extent_along", "track", "branch_seeds", "trace_branches"]
+           "centre_radius", "extent_along", "track", "branch_seeds", "trace_branches", "follow_on"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -1003,3 +1003,42 @@ def trace_branches(
         beyond = extent_along(kd, ends[-1], ends[-1] - ends[0]) if np.linalg.norm(ends[-1] - ends[0]) > 0 else 0.0
         out.append(TracedBranch(seed, tracked, th, axis, angle, float(tracked[-1][0].s + max(beyond, 0.5 * th))))
     return out
+
+
+def follow_on(xyz: npt.ArrayLike, branch: TracedBranch, *, step: float = 0.25,
+              thickness: float = 0.05) -> list[tuple[Slice, npt.NDArray[np.intp]]]:
+    """Follows a traced branch on past its last slice through other points,
+    typically the whole plot's: where crowns interlock, a tree's points
+    stop short of its branches' far ends, which the segmentation gave to a
+    neighbour (the neighbour's path to them, from its own wood touching the
+    branch, was shorter). The tracker keeps to the branch's line and takes
+    no piece wider than 1.5 times its end (+ 1 cm), and stops at the first
+    slice without it.
+
+    Args:
+        xyz: Points ``(n, 3)`` (m), or a :class:`scipy.spatial.cKDTree` of them.
+        branch: From :func:`trace_branches`, on the same coordinates.
+        step, thickness: Slice spacing and thickness along the branch (m).
+
+    Returns:
+        ``(slice, piece)`` pairs as :func:`track` gives them; the points
+        are ``slice.index[piece]``, rows of ``xyz``.
+
+    Example:
+        >>> import numpy as np
+        >>> rng = np.random.default_rng(0)
+        >>> a, s = rng.uniform(0, 2 * np.pi, 4000), rng.uniform(0, 2, 4000)
+        >>> rod = np.c_[s, 0.02 * np.cos(a), 0.02 * np.sin(a)]  # a 2 m branch along x, 4 cm thick
+        >>> first = track(rod[rod[:, 0] < 1.0], [0.0, 0, 0], [1.0, 0, 0], 0.02, step=0.25)
+        >>> b = TracedBranch(None, first, 0.05, np.zeros((0, 3)), 90.0, 1.0)
+        >>> round(float(follow_on(rod, b)[-1][0].s), 2)  # on to its end at 2 m
+        2.0
+    """
+    if not branch.slices:
+        return []
+    sl, piece = branch.slices[-1]
+    centre, radius = centre_radius(sl.xy[piece])
+    radius = max(radius, 0.005)
+    return track(xyz, sl.point(centre), sl.tangent, radius, step=step, thickness=thickness, s0=sl.s,
+                 max_misses=0, max_growth=3.0, max_radius=1.5 * radius + 0.01)
+
