@@ -375,12 +375,19 @@ def measure_plot(
             are then found where they leave the stem above the crown base
             and followed outwards (:func:`vdt.slicing.branch_seeds`,
             :func:`vdt.slicing.track`); default None, stems only. Over
-            30 simulated rubber trees per age, 88 and 82 % of branches
+            30 simulated rubber trees per age, 88 and 81 % of branches
             are found at 5 and 10 years, their angles within 5 degrees
-            for 93 and 86 % and their lengths within 20 % for 85 and
-            73 %; at 20 years, whose upper stems the crowns below hide,
-            48 % (``benches/RESULTS.md``). A run takes 1.4 to 1.9 times
-            as long.
+            for 93 and 86 % and their lengths within 20 % for 83 and
+            75 %; at 20 years, whose upper stems the crowns below hide,
+            48 % (``benches/RESULTS.md``). The branches also mend the
+            segmentation where crowns interlock: each is followed on
+            through the plot's points past where its tree's share of them
+            stops (:func:`vdt.slicing.follow_on`), and what it reaches is
+            the tree's in a second segmentation; crown widths within
+            0.3 m go from 53 / 60 / 67 % (N-S) and 70 / 47 / 37 % (E-W)
+            to 70 / 67 / 80 % and 77 / 63 / 47 % at 5 / 10 / 20 years,
+            heights within 0.2 m at 10 years from 73 to 80 %. A run takes
+            2.3 to 2.5 times as long as one without.
         min_tree_height: A detected stem whose tree does not reach this
             height (m) is a stump, post or shrub: it goes to ``rejected``
             (kind ``"short"``) and its points to no tree.
@@ -626,11 +633,12 @@ def _branch_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.
     their pieces followed on through the plot's points ``free`` (the rows
     of ``xyz`` not ground) past the tree's (:func:`vdt.slicing.follow_on`).
 
-    On three simulated plots of each age (30 trees per age; stages before
-    the segmentation cached) these points as seeds of a second segmentation
-    put more crown widths within 0.3 m (E-W 70 to 77 %, 47 to 60 %, 40 to
-    43 % at 5, 10, 20 years; N-S 53 to 70 %, 60 to 67 %, 67 to 77 %), and
-    heights within 0.2 m 57 to 60 % at 10 years, the others as they were."""
+    On three simulated plots of each age (30 trees per age), these points
+    as seeds of a second segmentation put more crown widths within 0.3 m
+    (E-W 70 to 77 %, 47 to 63 %, 37 to 47 % at 5, 10, 20 years; N-S 53 to
+    70 %, 60 to 67 %, 67 to 80 %) and heights within 0.2 m (10 years: 73
+    to 80 %); a third segmentation from the second's branches adds one
+    10-year width in 30 for a quarter more time."""
     _, _, jobs_meta, slice_members, branch_rows = first
     if not branch_rows:
         return {}
