@@ -258,7 +258,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--export", action="store_true",
                    help="also write the reconstructed trees: trees.ply/.obj/.glb, cylinders.csv, table2.csv, plot.png")
     p.add_argument("--branches", action="store_true",
-                   help="trace first-order branches (experimental) for the branch columns and the skeletons")
+                   help="trace first-order branches (experimental) for the branch columns and the skeletons; "
+                        "they also carry interlocking crowns out to their branches' ends (a run 2.3 to 2.5 times as long)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     p.add_argument("-j", "--jobs", type=int, default=None, help="threads (default: all cores)")
     p = sub.add_parser("demo", help="simulate a 10-tree plot, measure it with the whole pipeline, compare with the truth")
@@ -268,7 +269,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0, help="seed of the scene, the scan and the tape")
     p.add_argument("--no-points", action="store_true", help="do not write the labelled points")
     p.add_argument("--no-branches", action="store_true",
-                   help="do not trace first-order branches (a third faster; no branch columns, stems-only skeletons)")
+                   help="do not trace first-order branches (under half the time; no branch columns, stems-only "
+                        "skeletons, crowns from the first segmentation)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     p.add_argument("-j", "--jobs", type=int, default=None, help="threads (default: all cores)")
     p = sub.add_parser("tape-demo", help="measure simulated stem cross-sections of known shape and compare with the truth")
