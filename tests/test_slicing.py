@@ -542,3 +542,20 @@ def test_follow_on_reaches_a_branch_end_beyond_the_trees_points_and_stops_there(
     taken = np.concatenate([sl.index[piece] for sl, piece in more])
     assert taken.max() < len(branch)  # none of the clumps
     assert slicing.follow_on(plot_points, slicing.TracedBranch(None, [], 0.05, np.zeros((0, 3)), 0.0, 0.0)) == []
+
+
+def test_passing_traces_are_told_by_where_they_start():
+    """A's branch, 3 m long, passes B's stem 2 m out: B's trace of it starts
+    on A's and runs along it. A crossing branch of B that starts elsewhere
+    is B's own; a second trace within one tree is not this test's; two
+    traces that start on each other are both unsure."""
+    x = np.linspace(0.0, 3.0, 13)
+    a = np.c_[x, np.zeros(13), np.full(13, 4.0)]
+    b_passing = a[8:] + [0.0, 0.02, 0.0]
+    b_own = np.c_[np.full(9, 2.0), np.linspace(-1.0, 1.0, 9), np.full(9, 4.0)]  # across A's at right angles
+    assert slicing.passing_traces([a, b_passing, b_own], [1, 2, 2]).tolist() == [False, True, False]
+    assert slicing.passing_traces([a, b_passing], [1, 1]).tolist() == [False, False]
+    assert slicing.passing_traces([a[:7], a[:7]], [1, 2]).tolist() == [True, True]
+    assert slicing.passing_traces([a], [1]).tolist() == [False]
+    with pytest.raises(ValueError, match="2 traces but 1 owners"):
+        slicing.passing_traces([a, a], [1])

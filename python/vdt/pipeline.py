@@ -654,28 +654,10 @@ def _branch_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.
         axes.append(np.vstack([b["traced"].axis] + [sl.point(slicing.centre_radius(sl.xy[piece])[0])
                                                      for sl, piece in more]))
     known: dict[int, list[npt.NDArray[np.intp]]] = {}
-    for b, passing in zip(branch_rows, _passing_branches(branch_rows, axes)):
+    for b, passing in zip(branch_rows, slicing.passing_traces(axes, [b["tree_id"] for b in branch_rows])):
         if not passing:
             known.setdefault(b["tree_id"], []).extend(pieces.get((b["tree_id"], b["branch_id"]), []))
     return {t: np.unique(np.concatenate(v)) for t, v in known.items() if v}
-
-
-def _passing_branches(rows: list[dict[str, Any]], axes: list[FloatArray]) -> list[bool]:
-    """Which traced branches (``rows``, their ``axes`` followed on) are a
-    neighbour's branch passing the tree's stem: a branch that touches
-    another tree's stem gives that tree a seed where they touch, and its
-    trace starts on the branch's own trace from the other tree and runs
-    along it (:func:`vdt.slicing.trace_branches`' test of a second trace).
-    Where two traces start on each other, neither is sure."""
-    trees = [slicing._axis_tree(a) for a in axes]
-    out = []
-    for i, (row, axis) in enumerate(zip(rows, axes)):
-        out.append(any(
-            rows[j]["tree_id"] != row["tree_id"]
-            and float(trees[j].query(axis[0])[0]) <= slicing.SAME_BRANCH_DISTANCE
-            and slicing._traced_again(axis, [trees[j]])
-            for j in range(len(rows))))
-    return out
 
 
 def _drop_short(stems: list[Stem], tree_id: npt.NDArray[np.int32], height: FloatArray,

@@ -23,7 +23,8 @@ from numpy.polynomial import Polynomial
 from .pointcloud import points_and_heights, principal_direction
 
 __all__ = ["StemAxis", "Slice", "BranchSeed", "TracedBranch", "stem_axis", "cut_slices", "components", "stem_component",
-           "centre_radius", "extent_along", "track", "branch_seeds", "trace_branches", "follow_on"]
+           "centre_radius", "extent_along", "track", "branch_seeds", "trace_branches", "follow_on",
+           "passing_traces"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -1041,4 +1042,48 @@ def follow_on(xyz: npt.ArrayLike, branch: TracedBranch, *, step: float = 0.25,
     radius = max(radius, 0.005)
     return track(xyz, sl.point(centre), sl.tangent, radius, step=step, thickness=thickness, s0=sl.s,
                  max_misses=0, max_growth=3.0, max_radius=1.5 * radius + 0.01)
+
+
+def passing_traces(axes: list[FloatArray], owners: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+    """Which traced branches are another tree's branch passing the stem.
+
+    A branch that touches a neighbour's stem gives the neighbour a seed
+    where they touch (it points at that stem and joins it), and the
+    neighbour's trace of it starts on the branch's own trace and runs along
+    it (:func:`_traced_again`'s test of a second trace). Where two traces
+    start on each other, neither can be told: both are passing.
+
+    Args:
+        axes: Each trace's axis points ``(k, 3)`` (m), base first, as far
+            as it was followed (e.g. :attr:`TracedBranch.axis` and then
+            :func:`follow_on`'s centres).
+        owners: The tree each trace was traced from ``(len(axes),)``.
+
+    Returns:
+        A mask ``(len(axes),)``, True for a passing trace.
+
+    Example:
+        >>> import numpy as np
+        >>> line = np.c_[np.linspace(0.0, 3.0, 13), np.zeros(13), np.full(13, 4.0)]
+        >>> passing_traces([line, line[8:]], [1, 2]).tolist()  # tree 2's trace starts 2 m along tree 1's
+        [False, True]
+    """
+    from scipy.spatial import cKDTree
+
+    own = np.asarray(owners).ravel()
+    if len(own) != len(axes):
+        raise ValueError(f"{len(axes)} traces but {len(own)} owners")
+    out = np.zeros(len(axes), bool)
+    if len(axes) < 2:
+        return out
+    trees = [_axis_tree(np.asarray(a, dtype=float).reshape(-1, 3)) for a in axes]
+    # every trace's densified axis in one tree, to find whose traces a base lies on
+    which = np.concatenate([np.full(len(t.data), i) for i, t in enumerate(trees)])
+    everything = cKDTree(np.vstack([t.data for t in trees]))
+    for i, a in enumerate(axes):
+        near = np.unique(which[everything.query_ball_point(np.asarray(a, dtype=float).reshape(-1, 3)[0],
+                                                           SAME_BRANCH_DISTANCE)])
+        out[i] = any(own[j] != own[i] and _traced_again(np.asarray(a, dtype=float).reshape(-1, 3), [trees[j]])
+                     for j in near)
+    return out
 
