@@ -559,3 +559,21 @@ def test_passing_traces_are_told_by_where_they_start():
     assert slicing.passing_traces([a], [1]).tolist() == [False]
     with pytest.raises(ValueError, match="2 traces but 1 owners"):
         slicing.passing_traces([a, a], [1])
+
+
+def test_tip_points_run_on_along_the_last_direction_half_a_metre_at_most():
+    rng = np.random.default_rng(6)
+    d = np.array([0.6, 0.0, 0.8])
+    s = rng.uniform(0.0, 3.0, 3000)
+    twig = np.outer(s, d) + rng.normal(0, 0.005, (3000, 3))
+    aside = 1.2 * d + [0.0, 0.2, 0.0] + rng.normal(0, 0.01, (200, 3))  # a neighbour's leaves beside it
+    pts = np.vstack([twig, aside])
+    axis = np.outer([0.25, 0.5, 0.75, 1.0], d)
+    got = slicing.tip_points(pts, axis)
+    along = (pts[got] - axis[-1]) @ d
+    assert got.max() < len(twig)  # none of the leaves beside it
+    assert along.min() >= 0 and along.max() == pytest.approx(0.5, abs=0.02)
+    assert slicing.tip_points(pts, axis, max_length=0.2).size < got.size
+    assert slicing.tip_points(pts, axis[:1]).size == 0
+    with pytest.raises(ValueError, match="radius"):
+        slicing.tip_points(pts, axis, radius=0.0)

@@ -377,17 +377,18 @@ def measure_plot(
             :func:`vdt.slicing.track`); default None, stems only. Over
             30 simulated rubber trees per age, 88 and 81 % of branches
             are found at 5 and 10 years, their angles within 5 degrees
-            for 93 and 86 % and their lengths within 20 % for 83 and
-            75 %; at 20 years, whose upper stems the crowns below hide,
+            for 93 and 85 % and their lengths within 20 % for 82 and
+            76 %; at 20 years, whose upper stems the crowns below hide,
             48 % (``benches/RESULTS.md``). The branches also mend the
             segmentation where crowns interlock: each is followed on
             through the plot's points past where its tree's share of them
-            stops (:func:`vdt.slicing.follow_on`), and what it reaches is
-            the tree's in a second segmentation; crown widths within
-            0.3 m go from 53 / 60 / 67 % (N-S) and 70 / 47 / 37 % (E-W)
-            to 70 / 67 / 80 % and 77 / 63 / 47 % at 5 / 10 / 20 years,
-            heights within 0.2 m at 10 years from 73 to 80 %. A run takes
-            2.3 to 2.5 times as long as one without.
+            stops (:func:`vdt.slicing.follow_on`,
+            :func:`vdt.slicing.tip_points`), and what it reaches is the
+            tree's in a second segmentation; crown widths within 0.3 m go
+            from 53 / 60 / 67 % (N-S) and 70 / 47 / 37 % (E-W) to 73 / 73
+            / 80 % and 83 / 70 / 57 % at 5 / 10 / 20 years, heights within
+            0.2 m at 10 years from 73 to 80 %. A run takes 2.2 to 2.4
+            times as long as one without.
         min_tree_height: A detected stem whose tree does not reach this
             height (m) is a stump, post or shrub: it goes to ``rejected``
             (kind ``"short"``) and its points to no tree.
@@ -629,15 +630,16 @@ def _slice_trees(stems: list[Stem], tree_of: npt.NDArray[np.int32], xyz: FloatAr
 def _branch_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.intp], step: float,
                   thickness: float) -> dict[int, npt.NDArray[np.intp]]:
     """The points each tree's traced branches reach (``first``: a
-    :func:`_slice_trees` with branch tracing): their slices' pieces, and
-    their pieces followed on through the plot's points ``free`` (the rows
-    of ``xyz`` not ground) past the tree's (:func:`vdt.slicing.follow_on`).
+    :func:`_slice_trees` with branch tracing): their slices' pieces, their
+    pieces followed on through the plot's points ``free`` (the rows of
+    ``xyz`` not ground) past the tree's (:func:`vdt.slicing.follow_on`),
+    and the thin ends past that (:func:`vdt.slicing.tip_points`).
 
     On three simulated plots of each age (30 trees per age), these points
     as seeds of a second segmentation put more crown widths within 0.3 m
-    (E-W 70 to 77 %, 47 to 63 %, 37 to 47 % at 5, 10, 20 years; N-S 53 to
-    70 %, 60 to 67 %, 67 to 80 %) and heights within 0.2 m (10 years: 73
-    to 80 %); a third segmentation from the second's branches adds one
+    (E-W 70 to 83 %, 47 to 70 %, 37 to 57 % at 5, 10, 20 years; N-S 53 to
+    73 %, 60 to 73 %, 67 to 80 %) and heights within 0.2 m (10 years: 73
+    to 80 %); a third segmentation from the second's branches added one
     10-year width in 30 for a quarter more time."""
     _, _, jobs_meta, slice_members, branch_rows = first
     if not branch_rows:
@@ -650,9 +652,11 @@ def _branch_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.
     axes = []
     for b in branch_rows:
         more = slicing.follow_on(kd, b["traced"], step=step, thickness=thickness)
-        pieces.setdefault((b["tree_id"], b["branch_id"]), []).extend(free[sl.index[piece]] for sl, piece in more)
-        axes.append(np.vstack([b["traced"].axis] + [sl.point(slicing.centre_radius(sl.xy[piece])[0])
-                                                     for sl, piece in more]))
+        axis = np.vstack([b["traced"].axis] + [sl.point(slicing.centre_radius(sl.xy[piece])[0]) for sl, piece in more])
+        got = pieces.setdefault((b["tree_id"], b["branch_id"]), [])
+        got.extend(free[sl.index[piece]] for sl, piece in more)
+        got.append(free[slicing.tip_points(kd, axis)])
+        axes.append(axis)
     known: dict[int, list[npt.NDArray[np.intp]]] = {}
     for b, passing in zip(branch_rows, slicing.passing_traces(axes, [b["tree_id"] for b in branch_rows])):
         if not passing:

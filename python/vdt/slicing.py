@@ -24,7 +24,7 @@ from .pointcloud import points_and_heights, principal_direction
 
 __all__ = ["StemAxis", "Slice", "BranchSeed", "TracedBranch", "stem_axis", "cut_slices", "components", "stem_component",
            "centre_radius", "extent_along", "track", "branch_seeds", "trace_branches", "follow_on",
-           "passing_traces"]
+           "tip_points", "passing_traces"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -1042,6 +1042,52 @@ def follow_on(xyz: npt.ArrayLike, branch: TracedBranch, *, step: float = 0.25,
     radius = max(radius, 0.005)
     return track(xyz, sl.point(centre), sl.tangent, radius, step=step, thickness=thickness, s0=sl.s,
                  max_misses=0, max_growth=3.0, max_radius=1.5 * radius + 0.01)
+
+
+def tip_points(xyz: Any, axis: npt.ArrayLike, *, radius: float = 0.05,
+               max_length: float = 0.5) -> npt.NDArray[np.intp]:
+    """The points of a branch's thin end past its last ring: within
+    ``radius`` of the line on from its last centre along its last
+    direction (that of its last three centres), as far as the points go
+    (:func:`extent_along`, at most ``max_length``). Past where a
+    neighbour's path took them, these tips decide a crown's width; a metre
+    or two on, the line may as well run into the next crown.
+
+    Args:
+        xyz: Points ``(n, 3)`` (m), or a :class:`scipy.spatial.cKDTree` of them.
+        axis: The branch's centres ``(k, 3)`` (m), base first (two at least).
+        radius, max_length: Lengths in metres.
+
+    Returns:
+        Rows of ``xyz``.
+
+    Example:
+        >>> import numpy as np
+        >>> x = np.r_[np.arange(0.0, 1.31, 0.02), 1.8]  # a twig to 1.3 m, a leaf 0.5 m on
+        >>> twig = np.c_[x, np.zeros_like(x), np.zeros_like(x)]
+        >>> axis = np.c_[[0.5, 0.75, 1.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]  # its rings end at 1 m
+        >>> round(float(twig[tip_points(twig, axis), 0].max()), 2)
+        1.3
+    """
+    from scipy.spatial import cKDTree
+
+    _positive(radius=radius, max_length=max_length)
+    tree = xyz if isinstance(xyz, cKDTree) else cKDTree(np.asarray(xyz, dtype=float).reshape(-1, 3))
+    a = np.asarray(axis, dtype=float).reshape(-1, 3)
+    if len(a) < 2:
+        return np.zeros(0, np.intp)
+    end, d = a[-1], a[-1] - a[-3:][0]
+    if not np.linalg.norm(d) > 0:
+        return np.zeros(0, np.intp)
+    d = d / np.linalg.norm(d)
+    length = extent_along(tree, end, d, max_length=max_length)
+    if length <= 0:
+        return np.zeros(0, np.intp)
+    near = np.asarray(tree.query_ball_point(end + 0.5 * length * d, 0.5 * length + radius), dtype=np.intp)
+    rel = tree.data[near] - end
+    along = rel @ d
+    on = (along >= 0) & (along <= length) & (np.linalg.norm(rel - np.outer(along, d), axis=1) <= radius)
+    return np.sort(near[on])
 
 
 def passing_traces(axes: list[FloatArray], owners: npt.ArrayLike) -> npt.NDArray[np.bool_]:
