@@ -299,6 +299,22 @@ def test_traced_branches_keep_their_far_ends_where_crowns_interlock():
     assert len(b) == 1 and b["length"].iloc[0] == pytest.approx(4.0, rel=0.1)
 
 
+def test_a_failure_while_mending_crowns_keeps_the_first_segmentation(branched_tree, monkeypatch):
+    cloud, _ = branched_tree
+    plain = vdt.measure_plot(cloud, progress=False, method="limit", branch_step=0.25)
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("a bug in following branches on")
+
+    monkeypatch.setattr(pipeline.slicing, "follow_on", broken)
+    res = vdt.measure_plot(cloud, progress=False, method="limit", branch_step=0.25)
+    assert res.params["branch_reach"]["error"] == ("crowns not mended by the traced branches: "
+                                                   "RuntimeError: a bug in following branches on")
+    assert len(res.trees) == 1 and res.trees.status.iloc[0] == "ok" and len(res.branches) == 2
+    assert res.params["segmentation"]["n_known"] == 0  # the first segmentation's
+    assert res.trees.dbh.iloc[0] == pytest.approx(plain.trees.dbh.iloc[0], abs=1e-9)
+
+
 def test_a_stem_without_an_axis_fails_in_plain_words(branched_tree, monkeypatch):
     from vdt import slicing
 

@@ -491,15 +491,19 @@ def measure_plot(
         # the plot's points past where its share of them stops, and the
         # points so reached are the tree's in a second segmentation
         t_reach = time.perf_counter()
-        first = _slice_trees(stems, tree_of, xyz, height, wood & (tree_of > 0), offset, slice_options,
-                             show, "branches")
-        known = _branch_reach(first, xyz, np.flatnonzero(~g.ground), branch_step, thickness)
-        seg = segment_trees(xyz, height, det, exclude=g.ground, wood=path_wood, leaf_cost=leaf_cost, voxel=voxel,
-                            max_gap=max_gap, float_gap=float_gap, known=known)
-        stems, tree_of, short = _drop_short(det.stems, seg.tree_id, height, min_tree_height)
-        params["branch_reach"] = {"n_known": seg.params["n_known"], "n_trees": len(known)}
+        try:
+            first = _slice_trees(stems, tree_of, xyz, height, wood & (tree_of > 0), offset, slice_options,
+                                 show, "branches")
+            known = _branch_reach(first, xyz, np.flatnonzero(~g.ground), branch_step, thickness)
+            again = segment_trees(xyz, height, det, exclude=g.ground, wood=path_wood, leaf_cost=leaf_cost,
+                                  voxel=voxel, max_gap=max_gap, float_gap=float_gap, known=known)
+            seg = again
+            stems, tree_of, short = _drop_short(det.stems, seg.tree_id, height, min_tree_height)
+            params["branch_reach"] = {"n_known": seg.params["n_known"], "n_trees": len(known)}
+            del first, known, again
+        except Exception as e:  # the crowns stay as the first segmentation gave them; the run goes on
+            params["branch_reach"] = {"error": f"crowns not mended by the traced branches: {type(e).__name__}: {e}"}
         timings["branch_reach"] = round(time.perf_counter() - t_reach, 3)
-        del first, known
     del path_wood
     params["detection"], params["segmentation"] = det.params, seg.params
     wood &= tree_of > 0
