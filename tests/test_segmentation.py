@@ -17,6 +17,13 @@ def blob(c, sd, n, rng):
     return np.asarray(c) + rng.normal(0, sd, (n, 3))
 
 
+def along_x(x0, x1, z, r, n, rng):
+    """A branch of radius ``r`` along x from ``x0`` to ``x1`` at height ``z``."""
+    x = rng.uniform(x0, x1, n)
+    t = rng.uniform(0, 2 * np.pi, len(x))
+    return np.c_[x, r * np.cos(t), z + r * np.sin(t)]
+
+
 def test_stems_found_with_centre_diameter_and_lean():
     rng = np.random.default_rng(1)
     pts = np.vstack([
@@ -150,9 +157,7 @@ def test_paths_that_keep_to_wood_give_a_long_branch_to_its_own_tree():
     rng = np.random.default_rng(4)
     a_stem = cylinder(0.0, 0.0, 0.1, 0.0, 3.6, 20000, rng)
     b_stem = cylinder(2.0, 0.0, 0.1, 0.0, 2.5, 15000, rng)
-    x = rng.uniform(0.1, 4.0, 12000)
-    t = rng.uniform(0, 2 * np.pi, len(x))
-    branch = np.c_[x, 0.03 * np.cos(t), 3.5 + 0.03 * np.sin(t)]  # A's, at 3.5 m, 4 m long
+    branch = along_x(0.1, 4.0, 3.5, 0.03, 12000, rng)  # A's, at 3.5 m, 4 m long
     d = rng.normal(size=(30000, 3))
     leaves = np.array([2.0, 0.0, 2.95]) + 0.6 * d / np.linalg.norm(d, axis=1)[:, None] * rng.uniform(0, 1, (30000, 1)) ** (1 / 3)
     pts = np.vstack([a_stem, b_stem, branch, leaves])
@@ -232,9 +237,7 @@ def test_known_points_are_their_trees_seeds():
     rng = np.random.default_rng(5)
     a_stem = cylinder(0.0, 0.0, 0.1, 0.0, 3.6, 20000, rng)
     b_stem = cylinder(2.0, 0.0, 0.1, 0.0, 3.55, 18000, rng)
-    x = rng.uniform(0.1, 4.0, 12000)
-    t = rng.uniform(0, 2 * np.pi, len(x))
-    branch = np.c_[x, 0.03 * np.cos(t), 3.5 + 0.03 * np.sin(t)]  # A's, at 3.5 m, 4 m long
+    branch = along_x(0.1, 4.0, 3.5, 0.03, 12000, rng)  # A's, at 3.5 m, 4 m long
     pts = np.vstack([a_stem, b_stem, branch])
     wood = np.ones(len(pts), bool)
     found = detect_stems(pts, pts[:, 2])
