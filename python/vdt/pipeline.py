@@ -497,10 +497,11 @@ def measure_plot(
             known = _branch_reach(first, xyz, np.flatnonzero(~g.ground), branch_step, thickness)
             again = segment_trees(xyz, height, det, exclude=g.ground, wood=path_wood, leaf_cost=leaf_cost,
                                   voxel=voxel, max_gap=max_gap, float_gap=float_gap, known=known)
-            seg = again
-            stems, tree_of, short = _drop_short(det.stems, seg.tree_id, height, min_tree_height)
+            kept = _drop_short(det.stems, again.tree_id, height, min_tree_height)
+            # all or nothing: the trees and their points from one segmentation
+            seg, (stems, tree_of, short) = again, kept
             params["branch_reach"] = {"n_known": seg.params["n_known"], "n_trees": len(known)}
-            del first, known, again
+            del first, known, again, kept
         except Exception as e:  # the crowns stay as the first segmentation gave them; the run goes on
             params["branch_reach"] = {"error": f"crowns not mended by the traced branches: {type(e).__name__}: {e}"}
         timings["branch_reach"] = round(time.perf_counter() - t_reach, 3)
