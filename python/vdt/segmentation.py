@@ -6,7 +6,8 @@ height, where a stem is a near-vertical surface seen as an arc or ring and
 little else is in the way; :func:`segment_trees` then grows every detected
 stem through the rest of the cloud along shortest paths (scipy's Dijkstra on
 a voxel graph), so crown points go to the stem they are best connected to,
-not merely the nearest one. Whatever is neither a stem nor reachable from
+not merely the nearest one; points known to be a tree's (its branches,
+followed out from its stem) can seed it too. Whatever is neither a stem nor reachable from
 one is reported, never silently dropped: rejected candidates with their
 reason, and tall unassigned clusters that may be trees whose stem was hidden.
 

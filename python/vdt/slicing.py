@@ -8,7 +8,11 @@ on their planes (so a leaning stem gives circles, not ellipses), and
 cuts). Where no smooth curve holds (an upper stem among branches, a
 branch), :func:`track` follows the piece slice by slice instead;
 :func:`branch_seeds` finds where branches leave a measured stem and
-:func:`trace_branches` follows each of them out. All lengths are metres.
+:func:`trace_branches` follows each of them out. Past a tree's own
+points, :func:`follow_on` and :func:`tip_points` carry a traced branch on
+through the plot's, and :func:`passing_traces` tells a neighbour's branch
+that merely passes a stem, so that the segmentation can be mended where
+crowns interlock. All lengths are metres.
 """
 
 from __future__ import annotations
