@@ -493,7 +493,7 @@ def measure_plot(
         t_reach = time.perf_counter()
         try:
             first = _slice_trees(stems, tree_of, xyz, height, wood & (tree_of > 0), offset, slice_options,
-                                 show, "branches")
+                                 show, "branches", crowns=False)
             known = _branch_reach(first, xyz, np.flatnonzero(~g.ground), branch_step, thickness)
             again = segment_trees(xyz, height, det, exclude=g.ground, wood=path_wood, leaf_cost=leaf_cost,
                                   voxel=voxel, max_gap=max_gap, float_gap=float_gap, known=known)
@@ -596,11 +596,12 @@ _TREE_COLUMNS = ["tree_id", "x", "y", "z", "x_dbh", "y_dbh", "dbh", "dbh_area", 
 
 def _slice_trees(stems: list[Stem], tree_of: npt.NDArray[np.int32], xyz: FloatArray, height: FloatArray,
                  wood: npt.NDArray[np.bool_], offset: FloatArray, options: dict[str, Any], show: bool, desc: str,
-                 ) -> tuple[list[dict[str, Any]], list[FloatArray], list[dict[str, Any]], list[npt.NDArray[np.intp]],
+                 crowns: bool = True) -> tuple[list[dict[str, Any]], list[FloatArray], list[dict[str, Any]], list[npt.NDArray[np.intp]],
                             list[dict[str, Any]]]:
     """Every tree's row, crown metrics and slices (:func:`_slice_tree`):
     the rows, the slices' points and descriptions for the tape, their
-    points' rows of ``xyz``, and the traced branches' rows."""
+    points' rows of ``xyz``, and the traced branches' rows. ``crowns``:
+    the crown metrics too (not for a pass whose rows are let go)."""
     from tqdm.auto import tqdm
 
     order = np.argsort(tree_of, kind="stable")
@@ -621,6 +622,9 @@ def _slice_trees(stems: list[Stem], tree_of: npt.NDArray[np.int32], xyz: FloatAr
             row["status"], row["reason"] = "failed", str(e)
         except Exception as e:  # one bad tree must not cost the plot: record it, go on
             row["status"], row["reason"] = "failed", f"{type(e).__name__}: {e}"
+        if not crowns:
+            tree_rows.append(row)
+            continue
         try:
             cb = row["crown_base"] if np.isfinite(row["crown_base"]) else _crown_base(
                 xyz[idx, :2], height[idx], stem, options["band_mid"])
@@ -657,7 +661,7 @@ def _branch_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.
     axes = []
     for b in branch_rows:
         more = slicing.follow_on(kd, b["traced"], step=step, thickness=thickness)
-        axis = np.vstack([b["traced"].axis] + [sl.point(slicing.centre_radius(sl.xy[piece])[0]) for sl, piece in more])
+        axis = np.vstack([b["traced"].axis, slicing.axis_points(more)])
         got = pieces.setdefault((b["tree_id"], b["branch_id"]), [])
         got.extend(free[sl.index[piece]] for sl, piece in more)
         got.append(free[slicing.tip_points(kd, axis)])

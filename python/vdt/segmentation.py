@@ -459,6 +459,7 @@ def segment_trees(
         seed_tree.append(np.full(len(c), s.tree_id, np.int32))
         # paths start at the band's middle, as the followed stem's climb does
         seed_cost.append(np.maximum(cells[c, 2] - z0, 0.0) if follow_stems else np.zeros(len(c)))
+    band_cells = np.fromiter(taken, np.int64, len(taken))  # the band's seeds stay their stems'
     n_followed = 0
     if follow_stems and stem_list:
         on = None if is_wood is None else is_wood[kept]
@@ -468,7 +469,7 @@ def segment_trees(
         joined = np.zeros(len(fc), bool)
         for c, s in zip(seed_cells, stem_list):
             joined |= (ft == s.tree_id) & np.isin(comp[fc], comp[c])
-        free = joined & ~np.isin(fc, np.fromiter(taken, np.int64, len(taken)))
+        free = joined & ~np.isin(fc, band_cells)
         seed_cells.append(fc[free])
         seed_tree.append(ft[free])
         seed_cost.append(fd[free])
@@ -476,7 +477,7 @@ def segment_trees(
     n_known = 0
     if known:
         kc, kt, kz = _known_cells(known, pos, inverse, cells, stem_list, band_z, len(p))
-        free = ~np.isin(kc, np.fromiter(taken, np.int64, len(taken)))
+        free = ~np.isin(kc, band_cells)
         if n_followed:  # a followed stem's cells stay its own
             free &= ~np.isin(kc, seed_cells[-1])
         seed_cells.append(kc[free])

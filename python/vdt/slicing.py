@@ -27,7 +27,7 @@ from numpy.polynomial import Polynomial
 from .pointcloud import points_and_heights, principal_direction
 
 __all__ = ["StemAxis", "Slice", "BranchSeed", "TracedBranch", "stem_axis", "cut_slices", "components", "stem_component",
-           "centre_radius", "extent_along", "track", "branch_seeds", "trace_branches", "follow_on",
+           "centre_radius", "axis_points", "extent_along", "track", "branch_seeds", "trace_branches", "follow_on",
            "tip_points", "passing_traces"]
 
 FloatArray = npt.NDArray[np.float64]
@@ -451,6 +451,14 @@ def centre_radius(xy: FloatArray) -> tuple[FloatArray, float]:
         except Exception:  # collinear or degenerate: the box will do
             pass
     return box_c, box_r
+
+
+def axis_points(tracked: list[tuple[Slice, npt.NDArray[np.intp]]]) -> FloatArray:
+    """The centres ``(k, 3)`` (m) of the pieces :func:`track` followed, in
+    the points' coordinates: the axis of the stem or branch it tracked."""
+    if not tracked:
+        return np.zeros((0, 3))
+    return np.array([sl.point(centre_radius(sl.xy[piece])[0]) for sl, piece in tracked])
 
 
 def track(
@@ -992,7 +1000,7 @@ def trace_branches(
         tracked, th = _track_branch(kd, seed, step, thickness)
         if len(tracked) < 3:
             continue
-        axis = np.array([sl.point(centre_radius(sl.xy[piece])[0]) for sl, piece in tracked])
+        axis = axis_points(tracked)
         if _traced_again(axis, earlier):
             continue
         earlier.append(_axis_tree(axis))
@@ -1126,14 +1134,13 @@ def passing_traces(axes: list[FloatArray], owners: npt.ArrayLike) -> npt.NDArray
     out = np.zeros(len(axes), bool)
     if len(axes) < 2:
         return out
-    trees = [_axis_tree(np.asarray(a, dtype=float).reshape(-1, 3)) for a in axes]
+    lines = [np.asarray(a, dtype=float).reshape(-1, 3) for a in axes]
+    trees = [_axis_tree(a) for a in lines]
     # every trace's densified axis in one tree, to find whose traces a base lies on
     which = np.concatenate([np.full(len(t.data), i) for i, t in enumerate(trees)])
     everything = cKDTree(np.vstack([t.data for t in trees]))
-    for i, a in enumerate(axes):
-        near = np.unique(which[everything.query_ball_point(np.asarray(a, dtype=float).reshape(-1, 3)[0],
-                                                           SAME_BRANCH_DISTANCE)])
-        out[i] = any(own[j] != own[i] and _traced_again(np.asarray(a, dtype=float).reshape(-1, 3), [trees[j]])
-                     for j in near)
+    for i, a in enumerate(lines):
+        near = np.unique(which[everything.query_ball_point(a[0], SAME_BRANCH_DISTANCE)])
+        out[i] = any(own[j] != own[i] and _traced_again(a, [trees[j]]) for j in near)
     return out
 
