@@ -1,9 +1,10 @@
 //! `vdt._core`: the Python face of the `vdt` crate. Each file here mirrors a
-//! module of the core (`tape`, `measurement`, `noise`, `ellipse`, `geometry`, `scanning`, `woodleaf`,
+//! module of the core (`tape`, `measurement`, `components`, `noise`, `ellipse`, `geometry`, `scanning`, `woodleaf`,
 //! `errors`) and
 //! only converts.
 
 mod arrays;
+mod components;
 mod ellipse;
 mod errors;
 mod geometry;
@@ -25,6 +26,7 @@ static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(tape::measure_slices, m)?)?;
     m.add_function(wrap_pyfunction!(tape::default_params, m)?)?;
+    m.add_function(wrap_pyfunction!(components::components, m)?)?;
     m.add_function(wrap_pyfunction!(geometry::convex_hull, m)?)?;
     m.add_function(wrap_pyfunction!(ellipse::ellipse_foot, m)?)?;
     m.add_function(wrap_pyfunction!(ellipse::fit_ellipse_geometric, m)?)?;

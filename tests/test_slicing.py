@@ -189,6 +189,30 @@ def test_components_default_eps_and_simple_clusters() -> None:
     assert components(np.zeros((0, 2))) == []
 
 
+@pytest.mark.parametrize("n_ring", [3, 40, 400, 3000])
+def test_components_are_scikit_learns_dbscan(n_ring: int) -> None:
+    # the core's DBSCAN against the reference implementation, with the
+    # default eps defined through scipy's k nearest neighbours: the same
+    # partition on noisy rings, a branch, leaf clumps and strays, dense or sparse
+    from scipy.spatial import cKDTree
+    from sklearn.cluster import DBSCAN
+
+    rng = np.random.default_rng(n_ring)
+    t = rng.uniform(0, 2 * np.pi, n_ring)
+    parts = [np.c_[0.12 * np.cos(t), 0.12 * np.sin(t)] + rng.normal(0, 0.003, (n_ring, 2)),
+             np.c_[0.3, 0.05] + rng.normal(0, 0.01, (n_ring // 5 + 2, 2)),
+             rng.uniform(-0.6, 0.6, (n_ring // 10 + 3, 2))]
+    xy = np.concatenate(parts)[rng.permutation(sum(len(p) for p in parts))]
+    k = min(5, len(xy))
+    eps = max(3.0 * float(np.median(cKDTree(xy).query(xy, k=k)[0][:, -1])), 0.015)
+    for e in (None, 0.01, 0.05):
+        labels = DBSCAN(eps=eps if e is None else e, min_samples=5).fit_predict(xy)
+        want = sorted(tuple(np.flatnonzero(labels == c)) for c in set(labels.tolist()) if c >= 0)
+        got = sorted(tuple(g) for g in components(xy, eps=e))
+        assert got == want
+    assert vdt._core.components(xy)[1] == eps
+
+
 # -- bad inputs -----------------------------------------------------------------
 
 

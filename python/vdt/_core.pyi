@@ -38,6 +38,14 @@ def measure_slices(
     slice raised.
     """
 
+def components(
+    points: npt.NDArray[np.float64], *, eps: float | None = None, min_samples: int = 5
+) -> tuple[npt.NDArray[np.int64], float]:
+    """DBSCAN labels of C-contiguous float64 ``(n, 2)`` points (m) and the
+    ``eps`` used (m; default: three times the median distance to the
+    ``min_samples - 1``-th nearest other point, at least 1.5 cm). Labels are
+    0, 1, ... by first core point, -1 for noise."""
+
 def convex_hull(points: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     """Convex hull of C-contiguous float64 ``(n, 2)`` points, counter-clockwise, ``(h, 2)``."""
 

@@ -362,9 +362,9 @@ def components(xy: npt.ArrayLike, *, eps: float | None = None, min_samples: int 
         Index arrays into ``xy``, one per component, largest first (ties by
         first index); DBSCAN's noise points are in none. Empty for no points.
     """
-    from sklearn.cluster import DBSCAN
+    from . import _core
 
-    q = np.asarray(xy, dtype=float)
+    q = np.ascontiguousarray(xy, dtype=float)
     if q.ndim != 2 or q.shape[1] != 2:
         raise ValueError(f"xy must have shape (k, 2), got {q.shape}")
     if not np.isfinite(q).all():
@@ -375,16 +375,10 @@ def components(xy: npt.ArrayLike, *, eps: float | None = None, min_samples: int 
         _positive(eps=eps)
     if len(q) == 0:
         return []
-    if eps is None:
-        k = min(min_samples, len(q))  # the point itself and its k - 1 nearest others
-        if k < 2:
-            eps = 0.015
-        else:
-            from scipy.spatial import cKDTree
-
-            dist, _ = cKDTree(q).query(q, k=k)
-            eps = max(3.0 * float(np.median(dist[:, -1])), 0.015)
-    labels = DBSCAN(eps=eps, min_samples=min_samples).fit_predict(q)
+    # in the core: the tracker cuts slices one at a time, thousands per
+    # plot, and scikit-learn's DBSCAN costs a millisecond or two per call
+    # whatever its size (same partition; 35 times faster on a 70-point slice)
+    labels, _ = _core.components(q, eps=eps, min_samples=min_samples)
     groups = [np.flatnonzero(labels == k) for k in np.unique(labels) if k >= 0]
     groups.sort(key=lambda g: (-len(g), int(g[0])))
     return groups

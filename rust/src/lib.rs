@@ -11,7 +11,8 @@
 //! The stages, one module each: [`slice`] (checked, centred input), [`tape`]
 //! (the physics and the footprint raster), [`measurement`] (regions, contours
 //! and diameters of the raw outcome), [`batch`] (thousands of slices in
-//! parallel). Beside them, [`noise`] (local surface fits of a slice) and
+//! parallel). Beside them, [`components`] (a slice split into its pieces by
+//! DBSCAN, for the slicing stage), [`noise`] (local surface fits of a slice) and
 //! [`woodleaf`] (neighbourhood shape features of a 3D cloud, to tell wood
 //! from leaves). All lengths are metres.
 //!
@@ -30,6 +31,7 @@
 //! ```
 
 pub mod batch;
+pub mod components;
 pub mod ellipse;
 pub mod error;
 pub mod geometry;
