@@ -1,9 +1,10 @@
 //! `vdt._core`: the Python face of the `vdt` crate. Each file here mirrors a
-//! module of the core (`tape`, `measurement`, `components`, `noise`, `ellipse`, `geometry`, `scanning`, `woodleaf`,
+//! module of the core (`tape`, `measurement`, `components`, `circle`, `noise`, `ellipse`, `geometry`, `scanning`, `woodleaf`,
 //! `errors`) and
 //! only converts.
 
 mod arrays;
+mod circle;
 mod components;
 mod ellipse;
 mod errors;
@@ -27,6 +28,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(tape::measure_slices, m)?)?;
     m.add_function(wrap_pyfunction!(tape::default_params, m)?)?;
     m.add_function(wrap_pyfunction!(components::components, m)?)?;
+    m.add_function(wrap_pyfunction!(circle::fit_circle_geometric, m)?)?;
     m.add_function(wrap_pyfunction!(geometry::convex_hull, m)?)?;
     m.add_function(wrap_pyfunction!(ellipse::ellipse_foot, m)?)?;
     m.add_function(wrap_pyfunction!(ellipse::fit_ellipse_geometric, m)?)?;

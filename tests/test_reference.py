@@ -112,6 +112,24 @@ def test_lm_is_unbiased_on_noisy_full_circles():
     assert abs(np.mean(errs)) < se
 
 
+@pytest.mark.parametrize("span", [40, 120, 360])
+def test_lm_is_the_least_squares_minimum_scipy_finds(span):
+    # the core's solver against scipy's MINPACK on the same residuals: one
+    # minimum, to far below a scan's noise, on short and long noisy arcs
+    from scipy.optimize import least_squares
+
+    for seed in range(5):
+        xy = arc(span, 600 + 200 * seed, noise=SIGMA, seed=seed) + [5e5, 4e6]
+        f = fit_circle(xy, method="lm")
+        m = xy.mean(axis=0)
+        q = xy - m
+        ref = least_squares(lambda t: np.hypot(q[:, 0] - t[0], q[:, 1] - t[1]) - t[2],
+                            [0.0, 0.0, float(np.ptp(q[:, 0]))], method="lm", xtol=1e-14, ftol=1e-14, gtol=1e-14)
+        assert f.converged
+        assert f.centre == pytest.approx(tuple(ref.x[:2] + m), abs=1e-7)
+        assert f.radius == pytest.approx(abs(ref.x[2]), abs=1e-7)
+
+
 def test_kasa_shrinks_on_a_short_noisy_arc_and_lm_does_not():
     kasa, lm = [], []
     for seed in range(10):

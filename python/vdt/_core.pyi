@@ -46,6 +46,12 @@ def components(
     ``min_samples - 1``-th nearest other point, at least 1.5 cm). Labels are
     0, 1, ... by first core point, -1 for noise."""
 
+def fit_circle_geometric(
+    points: npt.NDArray[np.float64], start: tuple[float, float, float], *, max_evaluations: int = 100
+) -> tuple[tuple[float, float, float], int, bool]:
+    """Geometric circle fit of C-contiguous float64 ``(n, 2)`` points (m)
+    from ``start = (cx, cy, r)``: ``((cx, cy, r), evaluations, converged)``."""
+
 def convex_hull(points: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     """Convex hull of C-contiguous float64 ``(n, 2)`` points, counter-clockwise, ``(h, 2)``."""
 

@@ -333,24 +333,15 @@ def _lm(p: FloatArray, start: tuple[float, float, float] | None = None,
         start = _taubin(p)
     s = _scale(p)
     q = p / s
-    x, y = q[:, 0], q[:, 1]
-
-    def fun(t: FloatArray) -> FloatArray:
-        return np.hypot(x - t[0], y - t[1]) - t[2]
-
-    def jac(t: FloatArray) -> FloatArray:
-        dx, dy = x - t[0], y - t[1]
-        d = np.hypot(dx, dy)
-        d[d == 0] = 1.0  # a point on the centre: any direction is a subgradient
-        return np.c_[-dx / d, -dy / d, -np.ones_like(d)]
-
     t0 = np.array(start) / s
     if len(q) == 3:
-        # Three points determine the circle; scipy's LM needs m >= n and the algebraic fit is exact.
+        # Three points determine the circle, and the algebraic fit is exact.
         return start[0], start[1], start[2], True
-    res = least_squares(fun, t0, jac=jac, method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=max_iter)
-    cx, cy, r = res.x
-    return cx * s, cy * s, abs(r) * s, bool(res.status > 0)
+    # in the core: the slicing stage fits every piece it tracks, thousands
+    # per plot, where scipy's solver costs a millisecond a call
+    (cx, cy, r), _, converged = _core.fit_circle_geometric(np.ascontiguousarray(q), tuple(t0),
+                                                           max_evaluations=max_iter)
+    return cx * s, cy * s, r * s, converged
 
 
 def _three_point_circles(a: FloatArray, b: FloatArray, c: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:

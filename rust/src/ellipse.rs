@@ -28,7 +28,8 @@
 //! ```
 
 use crate::error::{invalid, Result};
-use crate::noise::median;
+use crate::least_squares::levenberg_marquardt;
+pub use crate::least_squares::Loss;
 
 /// Cap on the root finder's steps. The safeguarded Halley iteration stops at
 /// float64 rounding in 3 to 5 steps for most points and about 40 for the
@@ -38,10 +39,6 @@ const MAX_ROOT_STEPS: usize = 200;
 
 /// Cap on residual evaluations of one fit.
 pub const MAX_EVALUATIONS: usize = 1000;
-
-/// Relative tolerance of the fit on the parameters and on the cost: the fit
-/// is cheap, so it is taken to float64 rounding.
-const TOL: f64 = 1e-12;
 
 /// Exact closest point of the axis-aligned ellipse `x²/a² + y²/b² = 1`
 /// (`a >= b > 0`) to the point `(u, v)`: `[distance, foot_u, foot_v]`, the
@@ -122,71 +119,6 @@ pub fn foot_point(u: f64, v: f64, a: f64, b: f64) -> [f64; 3] {
     [(x0 - y0).hypot(x1 - y1), x0.copysign(u), x1.copysign(v)]
 }
 
-/// The loss of a geometric fit: how a point's residual `r` counts, through
-/// `rho(z)` with `z = (r / f_scale)²` (the definitions of
-/// `scipy.optimize.least_squares`). `Linear` is least squares; the others
-/// weigh points far off the curve less, so stray points pull less.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Loss {
-    /// `rho(z) = z`.
-    Linear,
-    /// `rho(z) = 2 (sqrt(1 + z) - 1)`.
-    SoftL1,
-    /// `rho(z) = z` up to 1, then `2 sqrt(z) - 1`.
-    Huber,
-    /// `rho(z) = ln(1 + z)`.
-    Cauchy,
-    /// `rho(z) = arctan(z)`.
-    Arctan,
-}
-
-impl Loss {
-    /// The loss named as in `scipy.optimize.least_squares`, if it is one of these.
-    pub fn from_name(name: &str) -> Option<Loss> {
-        Some(match name {
-            "linear" => Loss::Linear,
-            "soft_l1" => Loss::SoftL1,
-            "huber" => Loss::Huber,
-            "cauchy" => Loss::Cauchy,
-            "arctan" => Loss::Arctan,
-            _ => return None,
-        })
-    }
-
-    fn rho(self, z: f64) -> f64 {
-        match self {
-            Loss::Linear => z,
-            Loss::SoftL1 => 2.0 * ((1.0 + z).sqrt() - 1.0),
-            Loss::Huber => {
-                if z <= 1.0 {
-                    z
-                } else {
-                    2.0 * z.sqrt() - 1.0
-                }
-            }
-            Loss::Cauchy => z.ln_1p(),
-            Loss::Arctan => z.atan(),
-        }
-    }
-
-    /// `rho'(z)`: the weight of a point in the reweighted normal equations.
-    fn weight(self, z: f64) -> f64 {
-        match self {
-            Loss::Linear => 1.0,
-            Loss::SoftL1 => 1.0 / (1.0 + z).sqrt(),
-            Loss::Huber => {
-                if z <= 1.0 {
-                    1.0
-                } else {
-                    1.0 / z.sqrt()
-                }
-            }
-            Loss::Cauchy => 1.0 / (1.0 + z),
-            Loss::Arctan => 1.0 / (1.0 + z * z),
-        }
-    }
-}
-
 /// What [`fit_geometric`] found.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EllipseFit {
@@ -203,11 +135,10 @@ pub struct EllipseFit {
 }
 
 /// Signed orthogonal distances (negative inside) of `pts` to the ellipse `p`
-/// and, if asked, their Jacobian rows with respect to `p`.
-fn residuals(pts: &[[f64; 2]], p: &[f64; 5], r: &mut [f64], jac: Option<&mut [[f64; 5]]>) {
+/// and their Jacobian rows with respect to `p`.
+fn residuals(pts: &[[f64; 2]], p: &[f64; 5], r: &mut [f64], jac: &mut [[f64; 5]]) {
     let [cx, cy, a, b, th] = *p;
     let (s, c) = th.sin_cos();
-    let mut jac = jac;
     for (k, q) in pts.iter().enumerate() {
         let (dx, dy) = (q[0] - cx, q[1] - cy);
         let (u, v) = (c * dx + s * dy, -s * dx + c * dy);
@@ -220,54 +151,18 @@ fn residuals(pts: &[[f64; 2]], p: &[f64; 5], r: &mut [f64], jac: Option<&mut [[f
         };
         let inside = (u / a) * (u / a) + (v / b) * (v / b) < 1.0;
         r[k] = if inside { -d } else { d };
-        if let Some(j) = jac.as_deref_mut() {
-            // The derivative of the signed distance to a curve with respect to
-            // the curve's parameters is minus the outward normal at the foot
-            // point dotted with the foot point's own derivative (the foot's
-            // motion along the curve does not change the distance to first order).
-            let (mut nu, mut nv) = (fu / (a * a), fv / (b * b));
-            let nn = nu.hypot(nv);
-            let nn = if nn > 0.0 { nn } else { 1.0 };
-            nu /= nn;
-            nv /= nn;
-            let (nx, ny) = (c * nu - s * nv, s * nu + c * nv);
-            j[k] = [-nx, -ny, -nu * fu / a, -nv * fv / b, -(nu * -fv + nv * fu)];
-        }
+        // The derivative of the signed distance to a curve with respect to
+        // the curve's parameters is minus the outward normal at the foot
+        // point dotted with the foot point's own derivative (the foot's
+        // motion along the curve does not change the distance to first order).
+        let (mut nu, mut nv) = (fu / (a * a), fv / (b * b));
+        let nn = nu.hypot(nv);
+        let nn = if nn > 0.0 { nn } else { 1.0 };
+        nu /= nn;
+        nv /= nn;
+        let (nx, ny) = (c * nu - s * nv, s * nu + c * nv);
+        jac[k] = [-nx, -ny, -nu * fu / a, -nv * fv / b, -(nu * -fv + nv * fu)];
     }
-}
-
-fn cost(loss: Loss, f: f64, r: &[f64]) -> f64 {
-    r.iter().map(|&x| f * f * loss.rho((x / f) * (x / f))).sum::<f64>()
-}
-
-/// Solves the 5 x 5 symmetric positive definite system `m x = rhs` by
-/// Cholesky; `None` if `m` is not positive definite.
-fn solve5(m: &[[f64; 5]; 5], rhs: &[f64; 5]) -> Option<[f64; 5]> {
-    let mut l = [[0.0f64; 5]; 5];
-    for i in 0..5 {
-        for j in 0..=i {
-            let s = m[i][j] - (0..j).map(|k| l[i][k] * l[j][k]).sum::<f64>();
-            if i == j {
-                if s.is_nan() || s <= 0.0 {
-                    return None;
-                }
-                l[i][i] = s.sqrt();
-            } else {
-                l[i][j] = s / l[j][j];
-            }
-        }
-    }
-    let mut y = [0.0f64; 5];
-    for i in 0..5 {
-        let s = rhs[i] - (0..i).map(|k| l[i][k] * y[k]).sum::<f64>();
-        y[i] = s / l[i][i];
-    }
-    let mut x = [0.0f64; 5];
-    for i in (0..5).rev() {
-        let s = y[i] - (i + 1..5).map(|k| l[k][i] * x[k]).sum::<f64>();
-        x[i] = s / l[i][i];
-    }
-    Some(x)
 }
 
 /// The ellipse `[cx, cy, a, b, angle]` that minimises the sum over `points`
@@ -319,89 +214,20 @@ pub fn fit_geometric(points: &[[f64; 2]], start: [f64; 5], loss: Loss, f_scale: 
     p[2] = p[2].max(2.0 * tiny);
     p[3] = p[3].max(2.0 * tiny);
 
-    let mut r = vec![0.0; n];
-    let mut jac = vec![[0.0; 5]; n];
-    residuals(&local, &p, &mut r, Some(&mut jac));
-    let mut evaluations = 1;
-    let f = match (loss, f_scale) {
-        (Loss::Linear, _) => 1.0,
-        (_, Some(f)) => f,
-        (_, None) => {
-            let mut s = r.clone();
-            let med = median(&mut s);
-            let mut dev: Vec<f64> = r.iter().map(|x| (x - med).abs()).collect();
-            (1.4826 * median(&mut dev)).max(1e-5 * p[2])
-        }
-    };
-    let mut c = cost(loss, f, &r);
-    let mut lambda = 1e-3;
-    let mut converged = false;
-    let mut trial = vec![0.0; n];
-    let mut trial_jac = vec![[0.0; 5]; n];
-    'outer: while evaluations < MAX_EVALUATIONS {
-        // reweighted normal equations
-        let mut m = [[0.0f64; 5]; 5];
-        let mut g = [0.0f64; 5];
-        for (row, &res) in jac.iter().zip(&r) {
-            let w = loss.weight((res / f) * (res / f));
-            for i in 0..5 {
-                g[i] += w * row[i] * res;
-                for j in 0..5 {
-                    m[i][j] += w * row[i] * row[j];
-                }
-            }
-        }
-        if c == 0.0 || g.iter().all(|&x| x == 0.0) {
-            converged = true; // on the curve, every point: nothing to improve
-            break;
-        }
-        loop {
-            let mut damped = m;
-            for (i, row) in damped.iter_mut().enumerate() {
-                row[i] += lambda * m[i][i].max(1e-300);
-            }
-            let Some(step) = solve5(&damped, &g.map(|x| -x)) else {
-                lambda *= 10.0;
-                if lambda > 1e16 {
-                    break 'outer;
-                }
-                continue;
-            };
-            let mut q = p;
-            for i in 0..5 {
-                q[i] += step[i];
-            }
+    let fit = levenberg_marquardt(
+        n,
+        p,
+        loss,
+        f_scale,
+        1e-5 * p[2],
+        MAX_EVALUATIONS,
+        |q: &[f64; 5], r: &mut [f64], jac: &mut [[f64; 5]]| residuals(&local, q, r, jac),
+        |q: &mut [f64; 5]| {
             q[2] = q[2].max(tiny);
             q[3] = q[3].max(tiny);
-            residuals(&local, &q, &mut trial, Some(&mut trial_jac));
-            evaluations += 1;
-            let cq = cost(loss, f, &trial);
-            if cq.is_finite() && cq < c {
-                let moved = (0..5).map(|i| (q[i] - p[i]) * (q[i] - p[i])).sum::<f64>().sqrt();
-                let size = p.iter().map(|x| x * x).sum::<f64>().sqrt();
-                let small_step = moved <= TOL * (TOL + size);
-                let small_gain = c - cq <= TOL * c;
-                p = q;
-                c = cq;
-                std::mem::swap(&mut r, &mut trial);
-                std::mem::swap(&mut jac, &mut trial_jac);
-                lambda = (lambda * 0.1).max(1e-15);
-                if small_step || small_gain {
-                    converged = true;
-                    break 'outer;
-                }
-                break;
-            }
-            lambda *= 10.0;
-            if lambda > 1e16 {
-                converged = true; // no step lowers the cost: a minimum to rounding
-                break 'outer;
-            }
-            if evaluations >= MAX_EVALUATIONS {
-                break 'outer;
-            }
-        }
-    }
+        },
+    );
+    let mut p = fit.params;
     if p.iter().any(|x| !x.is_finite()) {
         return Err(invalid("the geometric ellipse fit diverged; try the paper's fit"));
     }
@@ -409,9 +235,9 @@ pub fn fit_geometric(points: &[[f64; 2]], start: [f64; 5], loss: Loss, f_scale: 
     p[1] += mean[1];
     Ok(EllipseFit {
         params: p,
-        evaluations,
-        converged,
-        f_scale: f,
+        evaluations: fit.evaluations,
+        converged: fit.converged,
+        f_scale: fit.f_scale,
     })
 }
 

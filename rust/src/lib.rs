@@ -31,10 +31,12 @@
 //! ```
 
 pub mod batch;
+pub mod circle;
 pub mod components;
 pub mod ellipse;
 pub mod error;
 pub mod geometry;
+pub mod least_squares;
 pub mod measurement;
 pub mod noise;
 pub mod scanning;
