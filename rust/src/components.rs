@@ -10,8 +10,8 @@
 //!
 //! The pipeline cuts thousands of slices and tracks stems and branches one
 //! slice at a time, so each call is small (tens to a few thousand points)
-//! and must be cheap: the neighbours are found on a grid rather than a tree,
-//! and nothing here allocates per point beyond a few flat arrays. The
+//! and must be cheap: the neighbours are found on the crate's grid
+//! ([`crate::neighbours`]), and nothing allocates per point. The
 //! partition is the one `sklearn.cluster.DBSCAN` gives for the same `eps`
 //! and `min_samples` (its labels may be numbered differently).
 //!
@@ -33,71 +33,15 @@
 //! assert_eq!(labels[200], -1);
 //! ```
 
-use std::collections::HashMap;
-
 use crate::error::{invalid, Result};
+use crate::neighbours::Grid;
 
 /// The smallest `eps` [`k_distance_eps`] gives (m): below it a dense,
 /// noise-free scan would split a ring at every small gap.
 pub const MIN_EPS: f64 = 0.015;
 
-/// Points binned on a square grid, for neighbour queries.
-struct Grid {
-    cell: f64,
-    origin: [f64; 2],
-    /// Point indices, grouped by cell.
-    order: Vec<usize>,
-    /// For each occupied cell, the range of `order` holding its points.
-    cells: HashMap<(i64, i64), (usize, usize)>,
-}
-
-/// The grid cell of `p` (float-to-int casts saturate: no overflow).
-fn cell_of(origin: [f64; 2], cell: f64, p: &[f64; 2]) -> (i64, i64) {
-    (
-        ((p[0] - origin[0]) / cell).floor() as i64,
-        ((p[1] - origin[1]) / cell).floor() as i64,
-    )
-}
-
-impl Grid {
-    fn new(xy: &[[f64; 2]], cell: f64) -> Self {
-        let origin = xy
-            .iter()
-            .fold([f64::INFINITY; 2], |m, p| [m[0].min(p[0]), m[1].min(p[1])]);
-        let mut keyed: Vec<((i64, i64), usize)> = xy
-            .iter()
-            .enumerate()
-            .map(|(i, p)| (cell_of(origin, cell, p), i))
-            .collect();
-        keyed.sort_unstable();
-        let mut cells = HashMap::new();
-        let mut start = 0;
-        for i in 1..=keyed.len() {
-            if i == keyed.len() || keyed[i].0 != keyed[start].0 {
-                cells.insert(keyed[start].0, (start, i));
-                start = i;
-            }
-        }
-        Grid {
-            cell,
-            origin,
-            order: keyed.into_iter().map(|(_, i)| i).collect(),
-            cells,
-        }
-    }
-
-    fn key(&self, p: &[f64; 2]) -> (i64, i64) {
-        cell_of(self.origin, self.cell, p)
-    }
-
-    /// The points in the cell `(cx, cy)`.
-    fn points(&self, cx: i64, cy: i64) -> &[usize] {
-        match self.cells.get(&(cx, cy)) {
-            Some(&(a, b)) => &self.order[a..b],
-            None => &[],
-        }
-    }
-}
+/// Mean points in the bin of a point above which a k-nearest grid is made finer.
+const CROWDED_BIN: f64 = 16.0;
 
 fn check(xy: &[[f64; 2]]) -> Result<()> {
     if let Some(i) = xy.iter().position(|p| !(p[0].is_finite() && p[1].is_finite())) {
@@ -107,11 +51,6 @@ fn check(xy: &[[f64; 2]]) -> Result<()> {
         )));
     }
     Ok(())
-}
-
-fn distance(a: &[f64; 2], b: &[f64; 2]) -> f64 {
-    let (dx, dy) = (a[0] - b[0], a[1] - b[1]);
-    (dx * dx + dy * dy).sqrt()
 }
 
 /// The default `eps` of a slice (m): three times the median distance from a
@@ -127,52 +66,28 @@ pub fn k_distance_eps(xy: &[[f64; 2]], min_samples: usize) -> Result<f64> {
     if k < 2 {
         return Ok(MIN_EPS);
     }
-    // cells holding about k points each: first as if the points filled
-    // their bounding box, then shrunk while the occupied cells hold many
-    // more (a ring's points lie along a curve, where a cell's count grows
-    // with its side, not its area)
+    // bins holding a few times k points: first as if the points filled
+    // their bounding box, then finer while crowded (a ring's points lie
+    // along a curve, where a bin's count grows with its side, not its area)
     let b = crate::geometry::bounding_box(xy);
     let (w, h, n) = (b[2] - b[0], b[3] - b[1], xy.len() as f64);
-    let mut cell = (2.0 * (w * h * k as f64 / n).sqrt())
-        .max(2.0 * w.max(h) * k as f64 / n)
-        .max(1e-9);
-    let mut grid = Grid::new(xy, cell);
+    let mut bin = (2.0 * (w * h * k as f64 / n).sqrt()).max(2.0 * w.max(h) * k as f64 / n);
+    let mut grid = Grid::new(xy, bin);
     for _ in 0..4 {
-        let per_cell = n / grid.cells.len() as f64;
-        if per_cell <= 2.0 * k as f64 {
+        if grid.crowding() <= CROWDED_BIN {
             break;
         }
-        cell *= (k as f64 / per_cell).max(0.1);
-        grid = Grid::new(xy, cell);
+        bin *= 0.3;
+        grid = Grid::new(xy, bin);
     }
-    let mut kth = Vec::with_capacity(xy.len());
-    let mut near: Vec<f64> = Vec::new();
-    for p in xy {
-        let (cx, cy) = grid.key(p);
-        near.clear();
-        // rings of cells outwards until the k nearest (the point itself
-        // among them) are surely found: every point outside ring r lies at
-        // least r cells away
-        let mut r: i64 = 0;
-        loop {
-            for gx in cx - r..=cx + r {
-                for gy in cy - r..=cy + r {
-                    if (gx - cx).abs() != r && (gy - cy).abs() != r {
-                        continue; // an inner ring's cell, already seen
-                    }
-                    near.extend(grid.points(gx, gy).iter().map(|&j| distance(p, &xy[j])));
-                }
-            }
-            if near.len() >= k {
-                near.select_nth_unstable_by(k - 1, f64::total_cmp);
-                if near[k - 1] <= r as f64 * cell {
-                    break;
-                }
-            }
-            r += 1;
-        }
-        kth.push(near[k - 1]);
-    }
+    let mut nb = Vec::new();
+    let mut kth: Vec<f64> = xy
+        .iter()
+        .map(|p| {
+            grid.nearest(p, k, &mut nb);
+            nb[k - 1].0.sqrt()
+        })
+        .collect();
     let m = kth.len() / 2;
     kth.select_nth_unstable_by(m, f64::total_cmp);
     let median = if kth.len() % 2 == 1 {
@@ -198,22 +113,19 @@ pub fn dbscan(xy: &[[f64; 2]], eps: f64, min_samples: usize) -> Result<Vec<i64>>
         return Err(invalid("min_samples must be at least 1"));
     }
     let n = xy.len();
-    let grid = Grid::new(xy, eps);
     let eps2 = eps * eps; // squared distances, as scikit-learn's trees compare them
-                          // every point's neighbours within eps (itself included), flat
+                          // the grid admits distances below its radius: a hair over eps, then
+                          // those within eps exactly are kept
+    let reach = eps * (1.0 + 1e-9);
+    let grid = Grid::new(xy, reach);
+    // every point's neighbours within eps (itself included), flat
     let mut start = Vec::with_capacity(n + 1);
     let mut neighbours: Vec<usize> = Vec::new();
+    let mut nb = Vec::new();
     start.push(0);
     for p in xy {
-        let (cx, cy) = grid.key(p);
-        for gx in cx - 1..=cx + 1 {
-            for gy in cy - 1..=cy + 1 {
-                neighbours.extend(grid.points(gx, gy).iter().filter(|&&j| {
-                    let (dx, dy) = (p[0] - xy[j][0], p[1] - xy[j][1]);
-                    dx * dx + dy * dy <= eps2
-                }));
-            }
-        }
+        grid.neighbours_within(p, usize::MAX, reach, &mut nb);
+        neighbours.extend(nb.iter().filter(|&&(d2, _)| d2 <= eps2).map(|&(_, j)| j));
         start.push(neighbours.len());
     }
     let core: Vec<bool> = (0..n).map(|i| start[i + 1] - start[i] >= min_samples).collect();
@@ -244,6 +156,10 @@ pub fn dbscan(xy: &[[f64; 2]], eps: f64, min_samples: usize) -> Result<Vec<i64>>
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn distance(a: &[f64; 2], b: &[f64; 2]) -> f64 {
+        (a[0] - b[0]).hypot(a[1] - b[1])
+    }
 
     fn ring(cx: f64, cy: f64, r: f64, n: usize) -> Vec<[f64; 2]> {
         (0..n)

@@ -38,6 +38,7 @@ pub mod error;
 pub mod geometry;
 pub mod least_squares;
 pub mod measurement;
+pub mod neighbours;
 pub mod noise;
 pub mod scanning;
 pub mod slice;

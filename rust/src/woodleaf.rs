@@ -23,7 +23,7 @@ use nalgebra::{Matrix3, SymmetricEigen};
 use rayon::prelude::*;
 
 use crate::error::{invalid, Result, VdtError};
-use crate::noise::Grid;
+use crate::neighbours::Grid;
 
 /// The features of a neighbourhood without shape: (linearity, planarity,
 /// scattering, verticality).
