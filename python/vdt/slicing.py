@@ -638,24 +638,30 @@ def _lines(q: FloatArray, tol: float, min_points: int, rng: np.random.Generator,
     out: list[npt.NDArray[np.intp]] = []
     while len(rest) >= max(min_points, 2):
         pts = q[rest]
-        best: npt.NDArray[np.bool_] | None = None
-        for _ in range(trials):
-            i, j = rng.choice(len(pts), 2, replace=False)
-            d = pts[j] - pts[i]
-            length = float(np.linalg.norm(d))
-            if length < 0.1:  # two close points say little about a direction
-                continue
-            d /= length
-            rel = pts - pts[i]
-            inside = np.linalg.norm(rel - np.outer(rel @ d, d), axis=1) < tol
-            if best is None or inside.sum() > best.sum():
-                best = inside
-        if best is None:
+        n = len(pts)
+        # all trials' pairs at once: two distinct points each
+        i = rng.integers(n, size=trials)
+        j = (i + rng.integers(1, n, size=trials)) % n
+        d = pts[j] - pts[i]
+        length = np.linalg.norm(d, axis=1)
+        ok = length >= 0.1  # two close points say little about a direction
+        if not ok.any():
             break
+        i, d = i[ok], d[ok] / length[ok, None]
+        counts = np.empty(len(i), np.int64)
+        step = max(1, 2_000_000 // (3 * n))  # about 50 MB of offsets at a time
+        for a in range(0, len(i), step):
+            rel = pts[None, :, :] - pts[i[a:a + step], None, :]
+            along = np.einsum("tnk,tk->tn", rel, d[a:a + step])
+            off = rel - along[:, :, None] * d[a:a + step, None, :]
+            counts[a:a + step] = (np.einsum("tnk,tnk->tn", off, off) < tol * tol).sum(axis=1)
+        k = int(np.argmax(counts))  # the first of the best
+        rel = pts - pts[i[k]]
+        best = np.linalg.norm(rel - np.outer(rel @ d[k], d[k]), axis=1) < tol
         # the drawn pair lies on the surface: refit through the line's points
-        c, d = pts[best].mean(axis=0), principal_direction(pts[best])
+        c, dd = pts[best].mean(axis=0), principal_direction(pts[best])
         rel = pts - c
-        best = np.linalg.norm(rel - np.outer(rel @ d, d), axis=1) < tol
+        best = np.linalg.norm(rel - np.outer(rel @ dd, dd), axis=1) < tol
         if best.sum() < max(min_points, min_share * len(q)):
             break
         out.append(rest[best])
@@ -789,7 +795,6 @@ def branch_seeds(
     if len(idx) < min_points:
         return []
     labels = DBSCAN(eps=eps, min_samples=5).fit_predict(p[idx])
-    rng = np.random.default_rng(0)  # the line search's draws: same input, same seeds
     groups = []
     for k in np.unique(labels[labels >= 0]):
         members = np.flatnonzero(labels == k)
@@ -798,6 +803,9 @@ def branch_seeds(
         if line_tolerance is None:
             groups.append(members)
         else:
+            # each cluster's own draws, so that its lines do not hang on the
+            # clusters before it: same input, same seeds
+            rng = np.random.default_rng(int(k))
             groups += [members[g] for g in _lines(p[idx[members]], line_tolerance, min_points, rng)] or [members]
     seeds = []
     for members in groups:
