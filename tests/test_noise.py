@@ -61,3 +61,19 @@ def test_a_stray_point_is_not_flung_off_by_its_fit():
     # Its own quadratic fit extrapolates metres away (1.78 m here); it goes onto the surface near it instead.
     assert np.linalg.norm(fit.points[-1] - xy[-1]) < 0.1
     assert np.abs(np.hypot(*fit.points.T) - 0.0575).max() < 0.01
+
+
+def test_a_correction_larger_than_the_section_is_not_applied():
+    # 15 points of a 2 cm branch in a simulated 10-year plot, with about 1 cm
+    # of noise: the relief estimate (raw less re-noised) took away more area
+    # than the denoised section had, and a negative area ended the whole run
+    xy = np.array([[0.01903, -0.01822], [0.02296, -0.02318], [0.02132, -0.02045], [0.0116, 0.0436],
+                   [0.00865, 0.00582], [0.01368, -0.01031], [-0.02938, -0.01161], [0.01183, -0.00775],
+                   [-0.023, -0.01068], [-0.01794, -0.01074], [-0.02683, -0.00142], [-0.01809, 0.00128],
+                   [0.01133, 0.0039], [0.003, 0.02148], [0.00611, 0.01989]])
+    radius = 2 * vdt.tape.default_params(xy)["detector_radius"]
+    on = vdt.measure_slice(xy, detector_radius=radius, seed=0)
+    denoised = vdt.measure_slice(xy, detector_radius=radius, seed=0, noise="denoise")
+    assert on.closed and on.area > 0 and on.perimeter > 0
+    assert on.noise_info.correction is None
+    assert on.area == denoised.area and on.area_diameter == pytest.approx(0.038, abs=0.003)

@@ -437,3 +437,29 @@ def test_the_trees_top_is_where_its_highest_point_stands(branched_tree):
     # and the skeleton's inferred tip stands over it
     tip = res.skeletons[0].nodes.iloc[-1]
     assert (tip["x"], tip["y"], tip["z"]) == pytest.approx((row["x_top"], row["y_top"], row["z"] + row["height"]))
+
+
+def test_a_section_that_cannot_be_tabled_is_recorded_and_the_others_kept() -> None:
+    # a result whose values raise (as a negative area once did) costs its own
+    # row's values only, and says why
+    class Broken:
+        closed = True
+        centre = (0.0, 0.0)
+        gap_fill = None
+        error = ""
+
+        @property
+        def area(self) -> float:
+            raise ValueError("math domain error")
+
+    good = vdt.measure_slices([vdt.synthetic.circle(0.1).sample(400)])[0]
+    meta = {"tree_id": 1, "branch_id": 0, "s": 1.3, "height": 1.3, "thickness": 0.05, "is_dbh": True,
+            "kind": "stem", "component": 0, "centre": np.array([1.0, 2.0, 1.3]), "u": np.array([1.0, 0.0, 0.0]),
+            "v": np.array([0.0, 1.0, 0.0])}
+    xy = np.c_[np.cos(np.linspace(0, 6, 30)), np.sin(np.linspace(0, 6, 30))] * 0.1
+    table = pipeline._sections_table([meta, meta], [xy, xy], [Broken(), good], [0.01, 0.01], np.zeros(3))
+    assert len(table) == 2
+    bad, ok = table.iloc[0], table.iloc[1]
+    assert not bad["closed"] and np.isnan(bad["area"]) and "not measured: ValueError: math domain error" in bad["error"]
+    assert bad["x"] == pytest.approx(1.0 + xy[:, 0].mean()) and bad["z"] == pytest.approx(1.3)
+    assert ok["closed"] and ok["area"] == pytest.approx(np.pi * 0.01, rel=0.02) and ok["error"] == ""

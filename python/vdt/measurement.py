@@ -105,7 +105,9 @@ class NoiseInfo:
         correction: What was added to the denoised section's ``area`` (m²),
             ``perimeter`` and ``hull_perimeter`` (m): the bark relief the raw
             points show beyond noise. ``None`` when not applied (mode
-            ``"denoise"``, or the raw or re-noised slice was not closed).
+            ``"denoise"``, the raw or re-noised slice was not closed, or the
+            correction would leave no area or perimeter: noise as wide as
+            the section).
     """
 
     mode: str
@@ -255,9 +257,16 @@ class SliceMeasurement:
         regions = [Region._from_raw(r) for r in raw["regions"]]
         if noise is not None and noise.correction is not None and raw["closed"] and regions:
             c = noise.correction
-            regions[0] = replace(regions[0], area=regions[0].area + c["area"],
-                                 perimeter=regions[0].perimeter + c["perimeter"],
-                                 hull_perimeter=regions[0].hull_perimeter + c["hull_perimeter"])
+            fixed = replace(regions[0], area=regions[0].area + c["area"],
+                            perimeter=regions[0].perimeter + c["perimeter"],
+                            hull_perimeter=regions[0].hull_perimeter + c["hull_perimeter"])
+            if min(fixed.area, fixed.perimeter, fixed.hull_perimeter) > 0:
+                regions[0] = fixed
+            else:
+                # noise as wide as the section (a 2 cm branch seen with 1 cm
+                # of noise): the relief estimate would take away more than
+                # there is, so the denoised section stands
+                noise = replace(noise, correction=None)
         run = dict(raw["run"])
         diagnostics = TapeDiagnostics(**run)
         return cls(

@@ -941,28 +941,43 @@ def _sections_table(meta: list[dict[str, Any]], xys: list[FloatArray], results: 
                     offset: FloatArray) -> pd.DataFrame:
     rows = []
     for sid, (m, xy, res, radius) in enumerate(zip(meta, xys, results, radii), start=1):
-        closed = bool(res.closed)
-        cx, cy = res.centre if closed else tuple(np.mean(xy, axis=0))
-        centre = m["centre"] + cx * m["u"] + cy * m["v"] + offset
-        gf = res.gap_fill
-        comp = gf.completeness if gf is not None else None
-        rows.append({
-            "section_id": sid, "tree_id": m["tree_id"], "branch_id": m["branch_id"], "s": m["s"],
-            "height": m["height"],
-            "thickness": m["thickness"], "is_dbh": m["is_dbh"],
-            "kind": m["kind"], "component": m["component"], "x": centre[0], "y": centre[1], "z": centre[2],
-            "area": res.area if closed else np.nan, "perimeter": res.perimeter if closed else np.nan,
-            "girth_diameter": res.girth_diameter if closed else np.nan,
-            "area_diameter": res.area_diameter if closed else np.nan,
-            "n_points": int(len(xy)), "n_synthetic": int(gf.n_synthetic) if gf is not None else 0,
-            "gap_filled": bool(gf is not None and gf.n_synthetic > 0),
-            "completeness": comp.grade if comp is not None else "",
-            "coverage": comp.coverage if comp is not None else np.nan,
-            "detector_radius": radius, "closed": closed,
-            "error": res.error or ("" if closed else "the detector got inside through an opening in the outline, also at "
-                                     "the largest detector tried (detector_radius): not closed"),
-        })
+        row = {"section_id": sid, "tree_id": m["tree_id"], "branch_id": m["branch_id"], "s": m["s"],
+               "height": m["height"], "thickness": m["thickness"], "is_dbh": m["is_dbh"], "kind": m["kind"],
+               "component": m["component"], "n_points": int(len(xy)), "detector_radius": radius}
+        try:
+            row.update(_section_values(m, xy, res, offset))
+        except Exception as e:  # one section must not cost the plot: recorded, not measured
+            centre = _in_input(m, *np.mean(xy, axis=0), offset)
+            row.update({"x": centre[0], "y": centre[1], "z": centre[2], "closed": False, "n_synthetic": 0,
+                        "gap_filled": False, "completeness": "", "error": f"not measured: {type(e).__name__}: {e}"})
+        rows.append(row)
     return pd.DataFrame(rows, columns=_SECTION_COLUMNS)
+
+
+def _in_input(m: dict[str, Any], cx: float, cy: float, offset: FloatArray) -> FloatArray:
+    """The point ``(cx, cy)`` of a slice's plane (``m``: its description) in the input's coordinates."""
+    return m["centre"] + cx * m["u"] + cy * m["v"] + offset
+
+
+def _section_values(m: dict[str, Any], xy: FloatArray, res: Any, offset: FloatArray) -> dict[str, Any]:
+    """A measured section's columns: its centre in the input's coordinates, its tape values, gap filling and error."""
+    closed = bool(res.closed)
+    centre = _in_input(m, *(res.centre if closed else np.mean(xy, axis=0)), offset)
+    gf = res.gap_fill
+    comp = gf.completeness if gf is not None else None
+    return {
+        "x": centre[0], "y": centre[1], "z": centre[2],
+        "area": res.area if closed else np.nan, "perimeter": res.perimeter if closed else np.nan,
+        "girth_diameter": res.girth_diameter if closed else np.nan,
+        "area_diameter": res.area_diameter if closed else np.nan,
+        "n_synthetic": int(gf.n_synthetic) if gf is not None else 0,
+        "gap_filled": bool(gf is not None and gf.n_synthetic > 0),
+        "completeness": comp.grade if comp is not None else "",
+        "coverage": comp.coverage if comp is not None else np.nan,
+        "closed": closed,
+        "error": res.error or ("" if closed else "the detector got inside through an opening in the outline, also at "
+                                 "the largest detector tried (detector_radius): not closed"),
+    }
 
 
 _BRANCH_COLUMNS = ["tree_id", "branch_id", "x", "y", "z", "dx", "dy", "dz", "base_diameter", "length",
