@@ -22,7 +22,10 @@ true one) is compared with its truth:
 
 Ten trees are few: one tree is 10 % of a plot's shares. ``--seeds N``
 measures each age at N plots (its benchmark seed, then seeds 3, 4, ...)
-and adds a row pooling their trees.
+and adds a row pooling their trees. The run's own randomness (the stem
+fits, the branch seeds' line search, the tape) moves the crown widths by a
+tree or more in ten: ``--draws M`` measures every plot M times, with
+``measure_plot(seed=0, 1, ...)``, and pools those too.
 
 Prints a table and writes ``benches/out/skeleton_metrics.md``. About 3
 minutes on 2 cores, and about 3 more for each further seed::
@@ -30,6 +33,7 @@ minutes on 2 cores, and about 3 more for each further seed::
     python benches/skeleton_metrics.py              # all three
     python benches/skeleton_metrics.py rubber-10y   # one
     python benches/skeleton_metrics.py --seeds 3    # 30 trees per age
+    python benches/skeleton_metrics.py --seeds 3 --draws 3  # and three runs of each
 """
 
 from __future__ import annotations
@@ -54,16 +58,17 @@ HEAD = ("| plot | trees found | height within 0.2 m (MAE) | N-S width within 0.3
         "angle within 5 deg | traced that are true | branch count error | stem volume / truth | time (s) |")
 
 
-def evaluate(preset: str, seed: int) -> dict[str, list[float]]:
-    """One simulated plot measured and compared with its truth: the raw
-    per-tree errors and branch counts, to be pooled over plots by :func:`row`."""
+def evaluate(preset: str, seed: int, draw: int = 0) -> dict[str, list[float]]:
+    """One simulated plot measured (with ``measure_plot(seed=draw)``) and
+    compared with its truth: the raw per-tree errors and branch counts, to
+    be pooled over plots by :func:`row`."""
     import vdt
     from vdt.synthetic import plot
 
     scene = plot(preset, seed=seed)
     scan = scene.scan(seed=seed)
     t0 = time.perf_counter()
-    res = vdt.measure_plot(scan, progress=False, branch_step=0.25)
+    res = vdt.measure_plot(scan, progress=False, branch_step=0.25, seed=draw)
     raw: dict[str, list[float]] = {k: [] for k in ("height", "crown_width_ns", "crown_width_ew", "tilt", "volume",
                                                    "count_error", "length_ok", "angle_ok")}
     raw.update(time=[time.perf_counter() - t0], n_true_trees=[len(scan.truth.trees)], found=[0], n_true_b=[0],
@@ -155,10 +160,14 @@ def row(label: str, raw: dict[str, list[float]]) -> str:
 
 def main() -> None:
     args = sys.argv[1:]
-    n_seeds = 1
+    n_seeds = n_draws = 1
     if "--seeds" in args:  # e.g. ``--seeds 3``: each age at its seed and at seeds 3, 4, ...
         k = args.index("--seeds")
         n_seeds = int(args[k + 1])
+        del args[k:k + 2]
+    if "--draws" in args:  # e.g. ``--draws 3``: each plot measured with measure_plot(seed=0, 1, 2)
+        k = args.index("--draws")
+        n_draws = int(args[k + 1])
         del args[k:k + 2]
     only = args  # e.g. ``rubber-10y``: just that age
     rows = [HEAD, "|" + " --- |" * 13]
@@ -167,11 +176,13 @@ def main() -> None:
         seeds = [seed] + list(range(3, 3 + n_seeds - 1))
         runs = []
         for sd in seeds:
-            runs.append(evaluate(preset, sd))
-            rows.append(row(f"{preset} seed {sd}", runs[-1]))
-            print(rows[-1], flush=True)
+            for draw in range(n_draws):
+                runs.append(evaluate(preset, sd, draw))
+                rows.append(row(f"{preset} seed {sd}" + (f" draw {draw}" if n_draws > 1 else ""), runs[-1]))
+                print(rows[-1], flush=True)
         if len(runs) > 1:
-            rows.append(row(f"**{preset}, {len(runs)} seeds**", pool(runs)))
+            label = f"{len(seeds)} seeds" + (f" x {n_draws} draws" if n_draws > 1 else "")
+            rows.append(row(f"**{preset}, {label}**", pool(runs)))
             print(rows[-1], flush=True)
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / "skeleton_metrics.md").write_text(f"# Skeletons and Table 2 metrics ({time.strftime('%Y-%m-%d')})\n\n"

@@ -400,9 +400,15 @@ def test_branch_seeds_split_a_whorl_into_its_branches() -> None:
     for seed, d in zip(got, dirs):
         assert _angle_deg(seed.direction, d) < 5.0
         assert np.linalg.norm(seed.origin - [0.0, 0.0, 4.0]) < 0.08
-    # the draws are seeded: the same points give the same seeds
+    # the draws are seeded: the same points give the same seeds, and other
+    # draws (seed=) the same two branches
     again = branch_seeds(pts, centres, np.full(17, 0.12), z_min=3.0)
     assert [b.origin.tolist() for b in again] == [b.origin.tolist() for b in seeds]
+    for draw in (1, 2, 3):
+        other = branch_seeds(pts, centres, np.full(17, 0.12), z_min=3.0, seed=draw)
+        assert len(other) == 2
+        got = sorted(other, key=lambda b: float(np.arctan2(b.direction[1], b.direction[0])))
+        assert all(_angle_deg(b.direction, d) < 5.0 for b, d in zip(got, dirs))
     with pytest.raises(ValueError, match="line_tolerance"):
         branch_seeds(pts, centres, np.full(17, 0.12), z_min=3.0, line_tolerance=0.0)
     with pytest.raises(ValueError, match="min_junction"):

@@ -394,7 +394,8 @@ def measure_plot(
             (kind ``"short"``) and its points to no tree.
         jobs: Threads for the wood/leaf features and the tape (default all
             cores); results do not depend on it.
-        seed: Seed of the stem fits and the tape.
+        seed: Seed of the stem fits, the branch seeds' line search and the
+            tape: same input and seed, same result.
         progress: Progress bars on stderr (default: when it is a terminal).
 
     Returns:
@@ -485,7 +486,7 @@ def measure_plot(
     stems, tree_of, short = _drop_short(det.stems, seg.tree_id, height, min_tree_height)
     band_mid = 0.5 * (band[0] + band[1])
     slice_options = dict(band_mid=band_mid, step=step, thickness=thickness, max_thickness=max_thickness,
-                         dbh_height=dbh_height, branch_step=branch_step)
+                         dbh_height=dbh_height, branch_step=branch_step, seed=seed)
     if branch_step is not None and stems:
         # where crowns interlock, a tree's branches are followed on through
         # the plot's points past where its share of them stops, and the
@@ -617,7 +618,8 @@ def _slice_trees(stems: list[Stem], tree_of: npt.NDArray[np.int32], xyz: FloatAr
         try:
             _slice_tree(stem, idx, xyz, height, wood, offset, options["band_mid"], options["step"],
                         options["thickness"], options["max_thickness"], options["dbh_height"],
-                        row, jobs_xy, jobs_meta, slice_members, options["branch_step"], branch_rows)
+                        row, jobs_xy, jobs_meta, slice_members, options["branch_step"], branch_rows,
+                        seed=options["seed"])
         except _TreeFailure as e:
             row["status"], row["reason"] = "failed", str(e)
         except Exception as e:  # one bad tree must not cost the plot: record it, go on
@@ -774,7 +776,7 @@ def _tree_row(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: Fl
 
 def _trace_branches(p: FloatArray, kd: cKDTree, wood: npt.NDArray[np.intp], stem_nodes: list[tuple[FloatArray, float]],
                     z_min: float, step: float, thickness: float, add: Any, branches: list[dict[str, Any]],
-                    tree_id: int, base_z: float) -> None:
+                    tree_id: int, base_z: float, seed: int) -> None:
     """The tree's first-order branches (:func:`vdt.slicing.trace_branches`),
     their slices queued for the tape (``add``) and their rows for the
     branch table (``branches``)."""
@@ -783,7 +785,7 @@ def _trace_branches(p: FloatArray, kd: cKDTree, wood: npt.NDArray[np.intp], stem
     everything = np.arange(len(p))
     # seeds from a little under the crown base: the lowest branches leave there
     for bid, b in enumerate(slicing.trace_branches(p, wood, centres, radii, z_min=z_min - 0.3, step=step,
-                                                   thickness=thickness, kd=kd), start=1):
+                                                   thickness=thickness, kd=kd, seed=seed), start=1):
         for tsl, piece in b.slices:
             add(tsl, everything, piece, float(tsl.centre[2] - base_z), b.thickness, branch_id=bid)
         branches.append({"tree_id": tree_id, "branch_id": bid, "origin": b.seed.origin, "direction": b.seed.direction,
@@ -795,7 +797,7 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
                 wood: npt.NDArray[np.bool_], offset: FloatArray, band_mid: float, step: float, thickness: float, max_thickness: float,
                 dbh_height: float, row: dict[str, Any], jobs_xy: list[FloatArray], jobs_meta: list[dict[str, Any]],
                 members: list[npt.NDArray[np.intp]], branch_step: float | None = None,
-                branches: list[dict[str, Any]] | None = None) -> None:
+                branches: list[dict[str, Any]] | None = None, seed: int = 0) -> None:
     """Axis, slices and components of one tree; appends its slice components
     to the batch (all of a tree's or none, so a failure leaves no half tree).
 
@@ -920,7 +922,7 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
         n_stem = len(new_xy)
         try:
             _trace_branches(p, cKDTree(p) if tree_kd is None else tree_kd, wi, stem_nodes, axis.base_z + cb, branch_step,
-                            thickness, add, new_branches, stem.tree_id, axis.base_z)
+                            thickness, add, new_branches, stem.tree_id, axis.base_z, seed)
         except Exception as e:  # the stem is measured without its branches, and says why
             del new_xy[n_stem:], new_meta[n_stem:], new_members[n_stem:]
             new_branches.clear()

@@ -703,6 +703,7 @@ def branch_seeds(
     max_zenith: float = 100.0,
     min_junction: int = 10,
     line_tolerance: float | None = 0.05,
+    seed: int = 0,
 ) -> list[BranchSeed]:
     """Finds the bases of first-order branches round a measured stem.
 
@@ -758,6 +759,8 @@ def branch_seeds(
         line_tolerance: Largest distance (m) of a point from the line it is
             counted to when a cluster is split into lines (about a branch's
             diameter); None keeps each cluster whole.
+        seed: Seed of the line search's random draws (RANSAC): same input,
+            same seed, same seeds.
 
     Returns:
         One :class:`BranchSeed` per branch, lowest first.
@@ -804,8 +807,8 @@ def branch_seeds(
             groups.append(members)
         else:
             # each cluster's own draws, so that its lines do not hang on the
-            # clusters before it: same input, same seeds
-            rng = np.random.default_rng(int(k))
+            # clusters before it
+            rng = np.random.default_rng([seed, int(k)])
             groups += [members[g] for g in _lines(p[idx[members]], line_tolerance, min_points, rng)] or [members]
     seeds = []
     for members in groups:
@@ -934,6 +937,7 @@ def trace_branches(
     step: float = 0.25,
     thickness: float = 0.05,
     kd: Any = None,
+    seed: int = 0,
 ) -> list[TracedBranch]:
     """Finds the first-order branches of one tree and follows each outwards.
 
@@ -959,6 +963,7 @@ def trace_branches(
         step: Spacing (m) of the slices along a branch.
         thickness: Their thickness (m).
         kd: A :class:`scipy.spatial.cKDTree` of ``xyz``, if there is one already.
+        seed: Seed of :func:`branch_seeds`' line search.
 
     Returns:
         One :class:`TracedBranch` per branch, lowest seed first.
@@ -998,8 +1003,8 @@ def trace_branches(
         kd = cKDTree(p)
     out: list[TracedBranch] = []
     earlier: list[Any] = []  # the axes of the branches traced so far
-    for seed in branch_seeds(p[w], centres, r[order], z_min=z_min):
-        tracked, th = _track_branch(kd, seed, step, thickness)
+    for found in branch_seeds(p[w], centres, r[order], z_min=z_min, seed=seed):
+        tracked, th = _track_branch(kd, found, step, thickness)
         if len(tracked) < 3:
             continue
         axis = axis_points(tracked)
@@ -1011,12 +1016,12 @@ def trace_branches(
         # neighbouring centres alone tilt it by their jitter) and the
         # branch's direction there (the seed cluster's axis: the chord to
         # pieces further out bends with the leaves round them)
-        dz = np.abs(centres[:, 2] - seed.origin[2])
+        dz = np.abs(centres[:, 2] - found.origin[2])
         t = principal_direction(centres[(dz <= 0.75) | (dz <= np.sort(dz)[1])])
-        angle = float(np.degrees(np.arccos(np.clip(abs(float(t @ seed.direction)), -1.0, 1.0))))
+        angle = float(np.degrees(np.arccos(np.clip(abs(float(t @ found.direction)), -1.0, 1.0))))
         ends = axis[-3:]
         beyond = extent_along(kd, ends[-1], ends[-1] - ends[0]) if np.linalg.norm(ends[-1] - ends[0]) > 0 else 0.0
-        out.append(TracedBranch(seed, tracked, th, axis, angle, float(tracked[-1][0].s + max(beyond, 0.5 * th))))
+        out.append(TracedBranch(found, tracked, th, axis, angle, float(tracked[-1][0].s + max(beyond, 0.5 * th))))
     return out
 
 
