@@ -24,7 +24,7 @@
 //! ```
 
 use crate::error::{invalid, Result};
-use crate::least_squares::{levenberg_marquardt, Loss};
+use crate::least_squares::{check_points, levenberg_marquardt, Loss};
 
 /// What [`fit_geometric`] found.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -49,17 +49,7 @@ pub struct CircleFit {
 /// Fewer than 3 points, a non-finite coordinate or start, no evaluation
 /// allowed, or a fit that diverged.
 pub fn fit_geometric(points: &[[f64; 2]], start: [f64; 3], max_evaluations: usize) -> Result<CircleFit> {
-    if points.len() < 3 {
-        return Err(invalid(format!(
-            "a circle fit needs at least 3 points, got {}",
-            points.len()
-        )));
-    }
-    if points.iter().any(|p| !(p[0].is_finite() && p[1].is_finite())) {
-        return Err(invalid(
-            "the points hold NaN or inf coordinates; drop them before fitting",
-        ));
-    }
+    check_points(points, 3, "a circle")?;
     if start.iter().any(|x| !x.is_finite()) {
         return Err(invalid(format!("the start must be finite, got {start:?}")));
     }

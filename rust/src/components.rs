@@ -71,15 +71,8 @@ pub fn k_distance_eps(xy: &[[f64; 2]], min_samples: usize) -> Result<f64> {
     // along a curve, where a bin's count grows with its side, not its area)
     let b = crate::geometry::bounding_box(xy);
     let (w, h, n) = (b[2] - b[0], b[3] - b[1], xy.len() as f64);
-    let mut bin = (2.0 * (w * h * k as f64 / n).sqrt()).max(2.0 * w.max(h) * k as f64 / n);
-    let mut grid = Grid::new(xy, bin);
-    for _ in 0..4 {
-        if grid.crowding() <= CROWDED_BIN {
-            break;
-        }
-        bin *= 0.3;
-        grid = Grid::new(xy, bin);
-    }
+    let bin = (2.0 * (w * h * k as f64 / n).sqrt()).max(2.0 * w.max(h) * k as f64 / n);
+    let grid = Grid::uncrowded(xy, bin, CROWDED_BIN, 6);
     let mut nb = Vec::new();
     let mut kth: Vec<f64> = xy
         .iter()

@@ -28,8 +28,8 @@
 //! ```
 
 use crate::error::{invalid, Result};
-use crate::least_squares::levenberg_marquardt;
 pub use crate::least_squares::Loss;
+use crate::least_squares::{check_points, levenberg_marquardt};
 
 /// Cap on the root finder's steps. The safeguarded Halley iteration stops at
 /// float64 rounding in 3 to 5 steps for most points and about 40 for the
@@ -182,17 +182,7 @@ fn residuals(pts: &[[f64; 2]], p: &[f64; 5], r: &mut [f64], jac: &mut [[f64; 5]]
 /// Fewer than 5 points, a non-finite coordinate, start or `f_scale`, a
 /// non-positive semi-axis in `start` or `f_scale`, or a fit that diverged.
 pub fn fit_geometric(points: &[[f64; 2]], start: [f64; 5], loss: Loss, f_scale: Option<f64>) -> Result<EllipseFit> {
-    if points.len() < 5 {
-        return Err(invalid(format!(
-            "an ellipse fit needs at least 5 points, got {}",
-            points.len()
-        )));
-    }
-    if points.iter().any(|p| !(p[0].is_finite() && p[1].is_finite())) {
-        return Err(invalid(
-            "the points hold NaN or inf coordinates; drop them before fitting",
-        ));
-    }
+    check_points(points, 5, "an ellipse")?;
     if start.iter().any(|x| !x.is_finite()) || !(start[2] > 0.0 && start[3] > 0.0) {
         return Err(invalid(format!(
             "the start must be finite with positive semi-axes, got {start:?}"

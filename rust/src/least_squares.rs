@@ -30,6 +30,7 @@
 //! assert!((fit.params[0] - 2.0).abs() < 1e-9 && (fit.params[1] - 1.0).abs() < 1e-9);
 //! ```
 
+use crate::error::{invalid, Result};
 use crate::noise::median;
 
 /// Relative tolerance on the parameters and on the cost: the fits are
@@ -99,6 +100,23 @@ impl Loss {
             Loss::Arctan => 1.0 / (1.0 + z * z),
         }
     }
+}
+
+/// The checks of a geometric fit's points: at least `min` of them (a
+/// `shape` fit needs as many), all finite.
+pub(crate) fn check_points(points: &[[f64; 2]], min: usize, shape: &str) -> Result<()> {
+    if points.len() < min {
+        return Err(invalid(format!(
+            "{shape} fit needs at least {min} points, got {}",
+            points.len()
+        )));
+    }
+    if points.iter().any(|p| !(p[0].is_finite() && p[1].is_finite())) {
+        return Err(invalid(
+            "the points hold NaN or inf coordinates; drop them before fitting",
+        ));
+    }
+    Ok(())
 }
 
 /// What [`levenberg_marquardt`] found.

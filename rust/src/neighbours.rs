@@ -100,6 +100,24 @@ impl<const D: usize> Grid<D> {
         g
     }
 
+    /// As [`Grid::new`], then with bins halved (up to `rounds` times) while
+    /// a point's bin holds more than `crowded` points on average: a cloud
+    /// that fills its box thinly here and densely there (a ring's points
+    /// lie along a curve, a crown's on surfaces) would otherwise crowd a
+    /// few bins. Queries give the same answers whatever the bins.
+    pub(crate) fn uncrowded(pts: &[[f64; D]], bin: f64, crowded: f64, rounds: usize) -> Self {
+        let mut bin = bin;
+        let mut grid = Grid::new(pts, bin);
+        for _ in 0..rounds {
+            if grid.crowding() <= crowded {
+                break;
+            }
+            bin *= 0.5;
+            grid = Grid::new(pts, bin);
+        }
+        grid
+    }
+
     /// The mean number of points in the bin of a point.
     pub(crate) fn crowding(&self) -> f64 {
         let sum: f64 = self.start.windows(2).map(|w| ((w[1] - w[0]) as f64).powi(2)).sum();

@@ -177,16 +177,7 @@ fn grid_for(points: &[[f64; 3]], radius: f64, k: usize) -> Grid<3> {
     // A flat or thin cloud counts as a slab a thousandth of its width thick.
     let volume: f64 = (0..3).map(|a| (hi[a] - lo[a]).max(1e-3 * widest)).product();
     let spread = 0.5 * (volume * k as f64 / points.len().max(1) as f64).cbrt();
-    let mut bin = radius.min(spread);
-    let mut grid = Grid::new(points, bin);
-    for _ in 0..3 {
-        if grid.crowding() <= CROWDED_BIN {
-            break;
-        }
-        bin *= 0.5;
-        grid = Grid::new(points, bin);
-    }
-    grid
+    Grid::uncrowded(points, radius.min(spread), CROWDED_BIN, 3)
 }
 
 /// `f(buffer, i)` for `i = 0..n` in order, on `threads` threads (`0` = all
