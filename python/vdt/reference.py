@@ -331,12 +331,12 @@ def _lm(p: FloatArray, start: tuple[float, float, float] | None = None,
     """Geometric least squares; returns (cx, cy, r, converged)."""
     if start is None:
         start = _taubin(p)
+    if len(p) == 3:
+        # Three points determine the circle, and the algebraic fit is exact.
+        return start[0], start[1], start[2], True
     s = _scale(p)
     q = p / s
     t0 = np.array(start) / s
-    if len(q) == 3:
-        # Three points determine the circle, and the algebraic fit is exact.
-        return start[0], start[1], start[2], True
     # in the core: the slicing stage fits every piece it tracks, thousands
     # per plot, where scipy's solver costs a millisecond a call
     (cx, cy, r), _, converged = _core.fit_circle_geometric(np.ascontiguousarray(q), tuple(t0),

@@ -35,6 +35,7 @@
 
 use crate::error::{invalid, Result};
 use crate::neighbours::Grid;
+use crate::noise::median;
 
 /// The smallest `eps` [`k_distance_eps`] gives (m): below it a dense,
 /// noise-free scan would split a ring at every small gap.
@@ -81,15 +82,7 @@ pub fn k_distance_eps(xy: &[[f64; 2]], min_samples: usize) -> Result<f64> {
             nb[k - 1].0.sqrt()
         })
         .collect();
-    let m = kth.len() / 2;
-    kth.select_nth_unstable_by(m, f64::total_cmp);
-    let median = if kth.len() % 2 == 1 {
-        kth[m]
-    } else {
-        let below = kth[..m].iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        (below + kth[m]) / 2.0
-    };
-    Ok((3.0 * median).max(MIN_EPS))
+    Ok((3.0 * median(&mut kth)).max(MIN_EPS))
 }
 
 /// DBSCAN labels of the points `xy` (m): `0, 1, ...` per component in the
@@ -106,9 +99,10 @@ pub fn dbscan(xy: &[[f64; 2]], eps: f64, min_samples: usize) -> Result<Vec<i64>>
         return Err(invalid("min_samples must be at least 1"));
     }
     let n = xy.len();
-    let eps2 = eps * eps; // squared distances, as scikit-learn's trees compare them
-                          // the grid admits distances below its radius: a hair over eps, then
-                          // those within eps exactly are kept
+    // squared distances, as scikit-learn's trees compare them; the grid
+    // admits distances below its radius, so it reaches a hair over eps and
+    // those within eps exactly are kept
+    let eps2 = eps * eps;
     let reach = eps * (1.0 + 1e-9);
     let grid = Grid::new(xy, reach);
     // every point's neighbours within eps (itself included), flat
