@@ -434,9 +434,13 @@ def test_the_trees_top_is_where_its_highest_point_stands(branched_tree):
     # the 7 m stem's top (its branches end lower, at 5.4 and 6.2 m)
     assert row["height"] == pytest.approx(7.0, abs=0.1)
     assert abs(row["x_top"]) <= 0.13 and abs(row["y_top"]) <= 0.13
-    # and the skeleton's inferred tip stands over it
+    # and the skeleton reaches it: the stem is measured to within 5 cm of
+    # its end (the slabs at its sparse end are cut thicker and stand where
+    # their points are), so no tip need be inferred above
     tip = res.skeletons[0].nodes.iloc[-1]
-    assert (tip["x"], tip["y"], tip["z"]) == pytest.approx((row["x_top"], row["y_top"], row["z"] + row["height"]))
+    assert tip["source"] == "measured"
+    assert row["z"] + row["height"] - 0.05 <= tip["z"] <= row["z"] + row["height"]
+    assert np.hypot(tip["x"], tip["y"]) <= 0.01
 
 
 def test_a_section_that_cannot_be_tabled_is_recorded_and_the_others_kept() -> None:
@@ -463,3 +467,31 @@ def test_a_section_that_cannot_be_tabled_is_recorded_and_the_others_kept() -> No
     assert not bad["closed"] and np.isnan(bad["area"]) and "not measured: ValueError: math domain error" in bad["error"]
     assert bad["x"] == pytest.approx(1.0 + xy[:, 0].mean()) and bad["z"] == pytest.approx(1.3)
     assert ok["closed"] and ok["area"] == pytest.approx(np.pi * 0.01, rel=0.02) and ok["error"] == ""
+
+
+def test_a_stems_top_is_followed_through_a_gap_into_the_leaves_round_it() -> None:
+    """What a second segmentation is seeded with at a tree's top: its stem
+    measured to 5 m, seen again above a half-metre gap in the scan up to
+    its end at 7 m, and leaves within 10 cm round it to 7.3 m; a taller
+    neighbour's crown 0.7 m to the side is none of it."""
+    from scipy.spatial import cKDTree
+
+    from vdt.pipeline import _stem_top
+
+    rng = np.random.default_rng(5)
+    stem = _tube(rng, [0.0, 0.0, 0.0], [0, 0, 1], 0.06, 7.0, 40000)
+    stem = stem[(stem[:, 2] < 5.5) | (stem[:, 2] > 6.0)]
+    leaves = np.c_[rng.normal(0.0, 0.04, 300), rng.normal(0.0, 0.04, 300), rng.uniform(7.0, 7.3, 300)]
+    neighbour = np.c_[rng.normal(0.7, 0.1, 3000), rng.normal(0.0, 0.1, 3000), rng.uniform(6.0, 8.0, 3000)]
+    pts = np.vstack([stem, leaves, neighbour])
+    nodes = [(z, np.array([0.0, 0.0, z]), 0.06) for z in (4.0, 4.5, 5.0)]
+    rows = _stem_top(cKDTree(pts), nodes, 0.5, 0.05, 0.2)
+    got = pts[rows]
+    assert not np.isin(rows, np.arange(len(stem) + len(leaves), len(pts))).any()
+    assert got[:, 2].max() == pytest.approx(7.3, abs=0.02)
+    assert np.isin(np.arange(len(stem), len(stem) + len(leaves)), rows).mean() > 0.9  # the leaves round the top
+    # the stem's slabs above the gap, every half metre to its end
+    above = np.unique(np.round(pts[rows[rows < len(stem)], 2] * 2) / 2)
+    assert {6.5, 7.0} <= set(above[above > 6.0].tolist())
+    # with fewer than three sections there is no line to follow
+    assert len(_stem_top(cKDTree(pts), nodes[:2], 0.5, 0.05, 0.2)) == 0

@@ -304,6 +304,49 @@ def test_track_stops_where_the_piece_gets_wider_than_max_radius() -> None:
     assert max(sl.s for sl, _ in capped) == pytest.approx(2.0, abs=0.01)
 
 
+def test_track_cuts_a_sparse_stem_thicker_and_places_the_slab_where_its_points_are() -> None:
+    """An upper stem seen through gaps in the leaves: 2 m of a 10 cm stem
+    at 120 points a metre, six per 5 cm slab. At 5 cm the track dies
+    at once; cut up to 20 cm thick where thin slabs hold no ring, it
+    follows the stem to within a slice of its end, and no slab stands
+    past its points."""
+    from vdt.slicing import track
+
+    rng = np.random.default_rng(11)
+    top = 2.0
+    pts = _tube([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0.05, top, 240, rng)
+    thin = track(pts, [0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0.05, step=0.25, thickness=0.05, max_misses=0)
+    thick = track(pts, [0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0.05, step=0.25, thickness=0.05, max_misses=0,
+                  max_thickness=0.2)
+    assert len(thin) < 3
+    assert len(thick) >= 6 and top - 0.3 <= max(sl.s for sl, _ in thick) <= top
+    for sl, piece in thick:
+        assert sl.thickness in (0.05, 0.1, 0.2)
+        assert vdt.slicing.centre_radius(sl.xy[piece])[1] == pytest.approx(0.05, abs=0.01)
+        # the slab's centre is its piece's points' mean height
+        z = pts[sl.index[piece], 2]
+        assert sl.centre[2] == pytest.approx(z.mean(), abs=1e-9) or sl.thickness == 0.05
+
+
+def test_track_skips_a_fragment_narrower_than_max_shrink_allows() -> None:
+    """Where the scan kept only a twig's worth of a 20 cm stem's ring (a
+    tight clump of points by its side), the track takes it for the stem
+    and shrinks onto it, and then cannot take the whole ring again; a
+    fragment narrower than half the stem is a miss instead."""
+    from vdt.slicing import track
+
+    rng = np.random.default_rng(12)
+    stem = _tube([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0.1, 4.0, 40000, rng)
+    gap = (stem[:, 2] > 1.9) & (stem[:, 2] < 2.1)
+    clump = np.c_[rng.normal(0.09, 0.004, 40), rng.normal(0.0, 0.004, 40), rng.uniform(1.9, 2.1, 40)]
+    pts = np.vstack([stem[~gap], clump])
+    plain = track(pts, [0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0.1, step=0.5, thickness=0.05)
+    strict = track(pts, [0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0.1, step=0.5, thickness=0.05, max_shrink=2.0)
+    assert max(sl.s for sl, _ in plain) == pytest.approx(2.0)  # onto the clump, and no further
+    assert [round(sl.s, 2) for sl, _ in strict] == [0.5, 1.0, 1.5, 2.5, 3.0, 3.5, 4.0]
+    assert all(vdt.slicing.centre_radius(sl.xy[pc])[1] == pytest.approx(0.1, abs=0.01) for sl, pc in strict)
+
+
 def test_branch_seeds_find_each_branch_where_it_leaves_the_stem() -> None:
     from vdt.slicing import branch_seeds
 

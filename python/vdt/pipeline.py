@@ -62,6 +62,11 @@ WOOD_LEAF_CODES = {"not_tree": 0, "leaf": 1, "wood": 2}
 #: its radius (at breast height or as detected, whichever is larger).
 UPPER_STEM_MAX_WIDENING = 1.5
 
+#: Above the crown base a stem piece narrower than its radius below over
+#: this is a fragment (a twig, or the few points of the ring the wood score
+#: kept), not the stem: its slice is a miss (:func:`vdt.slicing.track`).
+UPPER_STEM_MAX_SHRINK = 2.0
+
 #: Fewest points of a slice component worth measuring.
 MIN_COMPONENT_POINTS = 10
 
@@ -495,7 +500,7 @@ def measure_plot(
         try:
             first = _slice_trees(stems, tree_of, xyz, height, wood & (tree_of > 0), offset, slice_options,
                                  show, "branches", crowns=False)
-            known = _branch_reach(first, xyz, np.flatnonzero(~g.ground), branch_step, thickness)
+            known = _traced_reach(first, xyz, np.flatnonzero(~g.ground), branch_step, step, thickness, max_thickness)
             again = segment_trees(xyz, height, det, exclude=g.ground, wood=path_wood, leaf_cost=leaf_cost,
                                   voxel=voxel, max_gap=max_gap, float_gap=float_gap, known=known)
             kept = _drop_short(det.stems, again.tree_id, height, min_tree_height)
@@ -638,23 +643,26 @@ def _slice_trees(stems: list[Stem], tree_of: npt.NDArray[np.int32], xyz: FloatAr
     return tree_rows, jobs_xy, jobs_meta, slice_members, branch_rows
 
 
-def _branch_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.intp], step: float,
-                  thickness: float) -> dict[int, npt.NDArray[np.intp]]:
-    """The points each tree's traced branches reach (``first``: a
-    :func:`_slice_trees` with branch tracing): their slices' pieces, their
-    pieces followed on through the plot's points ``free`` (the rows of
-    ``xyz`` not ground) past the tree's (:func:`vdt.slicing.follow_on`),
-    and the thin ends past that (:func:`vdt.slicing.tip_points`).
+def _traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.intp], branch_step: float,
+                  stem_step: float, thickness: float, max_thickness: float) -> dict[int, npt.NDArray[np.intp]]:
+    """The points each tree's traced branches and stem reach (``first``: a
+    :func:`_slice_trees` with branch tracing), as seeds of a second
+    segmentation, by tree id.
 
-    On three simulated plots of each age (30 trees per age), these points
-    as seeds of a second segmentation put more crown widths within 0.3 m
-    (E-W 70 to 83 %, 47 to 70 %, 37 to 57 % at 5, 10, 20 years; N-S 53 to
-    73 %, 60 to 73 %, 67 to 80 %) and heights within 0.2 m (10 years: 73
-    to 80 %); a third segmentation from the second's branches added one
-    10-year width in 30 for a quarter more time."""
-    _, _, jobs_meta, slice_members, branch_rows = first
-    if not branch_rows:
-        return {}
+    The branches' are their slices' pieces, their pieces followed on
+    through the plot's points ``free`` (the rows of ``xyz`` not ground)
+    past the tree's (:func:`vdt.slicing.follow_on`), and the thin ends past
+    that (:func:`vdt.slicing.tip_points`). On three simulated plots of each
+    age (30 trees per age), these put more crown widths within 0.3 m (E-W
+    70 to 83 %, 47 to 70 %, 37 to 57 % at 5, 10, 20 years; N-S 53 to 73 %,
+    60 to 73 %, 67 to 80 %) and heights within 0.2 m (10 years: 73 to
+    80 %); a third segmentation from the second's branches added one
+    10-year width in 30 for a quarter more time.
+
+    The stem's are its top (:func:`_stem_top`): where a taller neighbour's
+    crown reaches over a tree's upper stem, the first segmentation gives
+    the neighbour the stem and the leaves round its top."""
+    _, jobs_xy, jobs_meta, slice_members, branch_rows = first
     pieces: dict[tuple[int, int], list[npt.NDArray[np.intp]]] = {}
     for m, members in zip(jobs_meta, slice_members):
         if m["kind"] == "branch":
@@ -662,7 +670,7 @@ def _branch_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.
     kd = cKDTree(xyz[free])
     axes = []
     for b in branch_rows:
-        more = slicing.follow_on(kd, b["traced"], step=step, thickness=thickness)
+        more = slicing.follow_on(kd, b["traced"], step=branch_step, thickness=thickness)
         axis = np.vstack([b["traced"].axis, slicing.axis_points(more)])
         got = pieces.setdefault((b["tree_id"], b["branch_id"]), [])
         got.extend(free[sl.index[piece]] for sl, piece in more)
@@ -672,7 +680,43 @@ def _branch_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.
     for b, passing in zip(branch_rows, slicing.passing_traces(axes, [b["tree_id"] for b in branch_rows])):
         if not passing:
             known.setdefault(b["tree_id"], []).extend(pieces.get((b["tree_id"], b["branch_id"]), []))
+    nodes: dict[int, list[tuple[float, FloatArray, float]]] = {}
+    for m, xy in zip(jobs_meta, jobs_xy):
+        if m["kind"] == "stem":
+            c2, rad = slicing.centre_radius(xy)
+            nodes.setdefault(m["tree_id"], []).append((m["s"], m["centre"] + c2[0] * m["u"] + c2[1] * m["v"], rad))
+    for tree_id, stem_nodes in nodes.items():
+        top = _stem_top(kd, sorted(stem_nodes, key=lambda n: n[0]), stem_step, thickness, max_thickness)
+        if len(top):
+            known.setdefault(tree_id, []).append(free[top])
     return {t: np.unique(np.concatenate(v)) for t, v in known.items() if v}
+
+
+#: How far (m) above the last ring of a stem, and how far round its line,
+#: the points of a crown's top reach (:func:`_stem_top`).
+CROWN_TOP_LENGTH, CROWN_TOP_RADIUS = 0.6, 0.15
+
+
+def _stem_top(kd: cKDTree, nodes: list[tuple[float, FloatArray, float]], step: float, thickness: float,
+              max_thickness: float) -> npt.NDArray[np.intp]:
+    """A stem's top among the points of ``kd`` (their rows): the stem
+    followed on from its highest sections (``nodes``: arc length, centre
+    and radius, lowest first) through those points, and the points on its
+    line above its last ring (the leaves and shoots round the top, within
+    :data:`CROWN_TOP_RADIUS` of it and up to :data:`CROWN_TOP_LENGTH`)."""
+    if len(nodes) < 3:
+        return np.zeros(0, np.intp)
+    axis = np.array([c for _, c, _ in nodes[-3:]])
+    if not np.linalg.norm(axis[-1] - axis[0]) > 0:
+        return np.zeros(0, np.intp)
+    rad = max(nodes[-1][2], 0.005)
+    more = slicing.track(kd, axis[-1], axis[-1] - axis[0], rad, step=step, thickness=thickness, s0=nodes[-1][0],
+                         max_misses=2, max_growth=3.0, max_radius=1.5 * rad + 0.01, max_shrink=UPPER_STEM_MAX_SHRINK,
+                         max_thickness=max_thickness)
+    line = np.vstack([axis, slicing.axis_points(more)])
+    rows = [sl.index[piece] for sl, piece in more]
+    rows.append(slicing.tip_points(kd, line, radius=CROWN_TOP_RADIUS, max_length=CROWN_TOP_LENGTH))
+    return np.unique(np.concatenate(rows))
 
 
 def _drop_short(stems: list[Stem], tree_id: npt.NDArray[np.int32], height: FloatArray,
@@ -904,9 +948,12 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
     if last is not None:
         sl, start, rad = last
         widest = UPPER_STEM_MAX_WIDENING * max(radius, dbh_radius)
+        # in the crown the stem is seen through gaps in the leaves: sparse
+        # slabs are cut thicker, and a fragment does not stand for the ring
+        upper = dict(max_radius=widest, max_shrink=UPPER_STEM_MAX_SHRINK, max_thickness=max_thickness)
         for tsl, piece in slicing.track(p[wi], start, sl.tangent, rad, step=step, thickness=thickness, s0=sl.s,
-                                        max_radius=widest):
-            add(tsl, wi, piece, float(tsl.centre[2] - axis.base_z), thickness)
+                                        **upper):
+            add(tsl, wi, piece, float(tsl.centre[2] - axis.base_z), tsl.thickness)
             last = (tsl, *stem_nodes[-1])
         # the upper stem is thin and among leaves, where the wood/leaf score
         # often calls it leaf: on from where the wood ran out, through all
@@ -916,8 +963,8 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
         everything = np.arange(len(p))
         tree_kd = cKDTree(p)
         for tsl, piece in slicing.track(tree_kd, start, sl.tangent, rad, step=step, thickness=thickness, s0=sl.s,
-                                        max_misses=2, max_radius=widest):
-            add(tsl, everything, piece, float(tsl.centre[2] - axis.base_z), thickness)
+                                        max_misses=2, **upper):
+            add(tsl, everything, piece, float(tsl.centre[2] - axis.base_z), tsl.thickness)
     if branch_step is not None and len(stem_nodes) >= 2:
         n_stem = len(new_xy)
         try:

@@ -246,6 +246,7 @@ class Slice:
         index: ``(k,)`` indices of the points into the ``xyz`` given.
         is_dbh: The slice at breast height.
         u, v: The frame's axes ``(3,)``.
+        thickness: The slab's thickness (m) along the tangent.
     """
 
     s: float
@@ -256,6 +257,7 @@ class Slice:
     is_dbh: bool = False
     u: FloatArray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]), repr=False)
     v: FloatArray = field(default_factory=lambda: np.array([0.0, 1.0, 0.0]), repr=False)
+    thickness: float = 0.05
 
     def point(self, xy: npt.ArrayLike) -> FloatArray:
         """The 3D point ``(3,)`` (m) of slab coordinates ``xy`` ``(2,)``,
@@ -338,7 +340,7 @@ def cut_slices(
             sel &= np.linalg.norm(d, axis=1) <= max_radius
         idx = np.flatnonzero(sel)
         dd = d[idx]
-        out.append(Slice(float(s), c, t, np.c_[dd @ u, dd @ v], idx, bool(dbh), u, v))
+        out.append(Slice(float(s), c, t, np.c_[dd @ u, dd @ v], idx, bool(dbh), u, v, float(thickness)))
     return out
 
 
@@ -455,6 +457,41 @@ def axis_points(tracked: list[tuple[Slice, npt.NDArray[np.intp]]]) -> FloatArray
     return np.array([sl.point(centre_radius(sl.xy[piece])[0]) for sl, piece in tracked])
 
 
+def _piece_at(kd: Any, c_pred: FloatArray, t: FloatArray, u: FloatArray, v: FloatArray, r: float, thickness: float,
+              widest: float, narrowest: float) -> tuple[FloatArray, npt.NDArray[np.intp], npt.NDArray[np.intp], FloatArray,
+                                                        float, float] | None:
+    """:func:`track`'s slab at ``c_pred`` across ``t`` and the piece it
+    follows there: the slab's points in the frame ``(u, v)``, their rows
+    of ``kd``'s points, the piece (indices into those), its centre and
+    radius, and the mean offset (m) of its points along ``t``; None where
+    no piece between ``narrowest`` and ``widest`` (m) is found."""
+    p = kd.data
+    reach = 2.0 * r + 0.1
+    idx = np.asarray(kd.query_ball_point(c_pred, np.hypot(reach, thickness / 2)), dtype=np.intp)
+    d = p[idx] - c_pred if len(idx) else np.zeros((0, 3))
+    along = d @ t
+    sel = (np.abs(along) <= thickness / 2) & (np.linalg.norm(d - np.outer(along, t), axis=1) <= reach)
+    idx, d, along = idx[sel], d[sel], along[sel]
+    xy = np.c_[d @ u, d @ v]
+    piece = stem_component(xy, components(xy) if len(xy) else [], r)
+    if piece is None:
+        return None
+    centre2, r_new = centre_radius(xy[piece])
+    if r_new > widest:
+        # the piece ran into leaves, a twig or a fork: keep only its
+        # points near the predicted axis
+        near = piece[np.linalg.norm(xy[piece], axis=1) <= 1.5 * r + 0.01]
+        if len(near) < 5:
+            return None
+        centre2, r_new = centre_radius(xy[near])
+        if r_new > widest:
+            return None
+        piece = near
+    if r_new < narrowest:
+        return None
+    return xy, idx, piece, centre2, r_new, float(np.mean(along[piece]))
+
+
 def track(
     xyz: npt.ArrayLike,
     start: npt.ArrayLike,
@@ -468,6 +505,8 @@ def track(
     max_misses: int = 1,
     max_growth: float = 1.5,
     max_radius: float = np.inf,
+    max_shrink: float = np.inf,
+    max_thickness: float | None = None,
 ) -> list[tuple[Slice, npt.NDArray[np.intp]]]:
     """Follows a stem (or branch) slice by slice from a known point.
 
@@ -482,9 +521,15 @@ def track(
     twig or a fork) is cut down to its points within 1.5 radii of the
     predicted axis, or counts as a miss; so does a piece wider than
     ``max_radius`` (a branch is thickest at its base, and a track that
-    widens beyond it has run into something else). Tracking stops after
-    ``max_misses`` consecutive slices without the piece, or after
-    ``max_slices``.
+    widens beyond it has run into something else). A piece narrower than
+    the radius over ``max_shrink`` is a fragment, not the ring (a twig
+    crossing the slab, or the few points of a ring the wood score kept),
+    and counts as a miss too: a stem tapers, it does not halve in a step.
+    Where a slab holds no piece, it is cut again twice as thick, and again,
+    up to ``max_thickness``, before it counts as a miss: an upper stem in
+    the crown is seen through gaps in the leaves, a handful of points per
+    5 cm. Tracking stops after ``max_misses`` consecutive slices without
+    the piece, or after ``max_slices``.
 
     Use it above the crown base, where a fitted axis is pulled about by
     branches but the stem is still a clear ring in each slice.
@@ -499,6 +544,10 @@ def track(
         s0: Arc length at ``start``; slices get ``s0 + step``, ``s0 + 2 step``...
         max_slices, max_misses, max_growth: When to stop.
         max_radius: Widest piece (m) taken, whatever the growth.
+        max_shrink: Largest factor a piece may narrow by from one slice to
+            the next (default: any).
+        max_thickness: Thickest slab (m) cut where a thinner one holds no
+            piece (default: ``thickness`` only).
 
     Returns:
         ``(slice, piece)`` pairs: the :class:`Slice` (all its points, centred
@@ -522,42 +571,32 @@ def track(
         return out
     if kd is None:
         kd = cKDTree(p)
+    thicknesses = [float(thickness)]
+    while max_thickness is not None and 2 * thicknesses[-1] <= max_thickness + 1e-9:
+        thicknesses.append(2 * thicknesses[-1])
     r, s, misses = float(radius), float(s0), 0
     while len(out) < max_slices:
         s += step
         c_pred = c + step * t
-        reach = 2.0 * r + 0.1
-        idx = np.asarray(kd.query_ball_point(c_pred, np.hypot(reach, thickness / 2)), dtype=np.intp)
-        d = p[idx] - c_pred if len(idx) else np.zeros((0, 3))
-        along = d @ t
-        sel = (np.abs(along) <= thickness / 2) & (np.linalg.norm(d - np.outer(along, t), axis=1) <= reach)
-        idx, d = idx[sel], d[sel]
         u, v = _frame(t)
-        xy = np.c_[d @ u, d @ v]
-        groups = components(xy) if len(xy) else []
-        piece = stem_component(xy, groups, r)
-        if piece is None:
+        found = None
+        for th in thicknesses:
+            found = _piece_at(kd, c_pred, t, u, v, r, th, min(max_growth * r, max_radius), r / max_shrink)
+            if found is not None:
+                break
+        if found is None:
             misses += 1
             if misses > max_misses:
                 break
             c = c_pred
             continue
-        centre2, r_new = centre_radius(xy[piece])
-        if r_new > min(max_growth * r, max_radius):
-            # the piece ran into leaves, a twig or a fork: keep only its
-            # points near the predicted axis; if too few, a miss
-            near = piece[np.linalg.norm(xy[piece], axis=1) <= 1.5 * r + 0.01]
-            if len(near) >= 5:
-                centre2, r_new = centre_radius(xy[near])
-            if len(near) < 5 or r_new > min(max_growth * r, max_radius):
-                misses += 1
-                if misses > max_misses:
-                    break
-                c = c_pred
-                continue
-            piece = near
+        xy, idx, piece, centre2, r_new, shift = found
+        if th > thickness:
+            # a thicker slab stands where its piece's points are: at a
+            # stem's end they fill only its lower part
+            s, c_pred = s + shift, c_pred + shift * t
         misses = 0
-        sl = Slice(s, c_pred, t, xy, idx, False, u, v)
+        sl = Slice(s, c_pred, t, xy, idx, False, u, v, th)
         new_c = sl.point(centre2)
         out.append((sl, piece))
         move = new_c - c
