@@ -495,3 +495,23 @@ def test_a_stems_top_is_followed_through_a_gap_into_the_leaves_round_it() -> Non
     assert {6.5, 7.0} <= set(above[above > 6.0].tolist())
     # with fewer than three sections there is no line to follow
     assert len(_stem_top(cKDTree(pts), nodes[:2], 0.5, 0.05, 0.2)) == 0
+
+
+def test_a_stump_left_out_does_not_take_the_traced_trees_branches(branched_tree) -> None:
+    """A 1.8 m stump is detected as a stem and left out as short. The
+    traced branches that seed the second segmentation are the kept tree's,
+    not the stump's whose detected id it took after renumbering (they once
+    went to the stump, which then stood 6 m tall and kept the tree's
+    branches, its crown widths NaN)."""
+    cloud, _ = branched_tree
+    rng = np.random.default_rng(9)
+    stump = _tube(rng, [-3.0, -3.0, 0.0], [0, 0, 1], 0.15, 1.8, 20000)
+    alone = vdt.measure_plot(cloud, progress=False, method="limit", branch_step=0.25)
+    with_stump = vdt.measure_plot(vdt.PointCloud(np.vstack([cloud.xyz, stump])), progress=False, method="limit",
+                                  branch_step=0.25)
+    assert len(with_stump.trees) == 1 and list(with_stump.rejected["kind"]) == ["short"]
+    a, b = alone.trees.iloc[0], with_stump.trees.iloc[0]
+    for k in ("height", "crown_width_ns", "crown_width_ew", "n_branches"):
+        assert b[k] == pytest.approx(a[k], abs=0.02), k
+    n = len(cloud.xyz)
+    assert np.array_equal(with_stump.labels["tree_id"][:n] > 0, alone.labels["tree_id"] > 0)

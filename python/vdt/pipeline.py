@@ -488,7 +488,7 @@ def measure_plot(
     det = detect_stems(xyz, height, band=band, seed=seed)
     seg = segment_trees(xyz, height, det, exclude=g.ground, wood=path_wood, leaf_cost=leaf_cost, voxel=voxel,
                         max_gap=max_gap, float_gap=float_gap)
-    stems, tree_of, short = _drop_short(det.stems, seg.tree_id, height, min_tree_height)
+    stems, tree_of, short, detected = _drop_short(det.stems, seg.tree_id, height, min_tree_height)
     band_mid = 0.5 * (band[0] + band[1])
     slice_options = dict(band_mid=band_mid, step=step, thickness=thickness, max_thickness=max_thickness,
                          dbh_height=dbh_height, branch_step=branch_step, seed=seed)
@@ -500,14 +500,17 @@ def measure_plot(
         try:
             first = _slice_trees(stems, tree_of, xyz, height, wood & (tree_of > 0), offset, slice_options,
                                  show, "branches", crowns=False)
-            known = _traced_reach(first, xyz, np.flatnonzero(~g.ground), branch_step, step, thickness, max_thickness)
+            reach = _traced_reach(first, xyz, np.flatnonzero(~g.ground), branch_step, step, thickness, max_thickness)
+            # the segmentation knows the trees by their stems' detected ids,
+            # which a stump left out before them no longer matches
+            known = {detected[tree_id - 1]: rows for tree_id, rows in reach.items()}
             again = segment_trees(xyz, height, det, exclude=g.ground, wood=path_wood, leaf_cost=leaf_cost,
                                   voxel=voxel, max_gap=max_gap, float_gap=float_gap, known=known)
             kept = _drop_short(det.stems, again.tree_id, height, min_tree_height)
             # all or nothing: the trees and their points from one segmentation
-            seg, (stems, tree_of, short) = again, kept
+            seg, (stems, tree_of, short, _) = again, kept
             params["branch_reach"] = {"n_known": seg.params["n_known"], "n_trees": len(known)}
-            del first, known, again, kept
+            del first, reach, known, again, kept
         except Exception as e:  # the crowns stay as the first segmentation gave them; the run goes on
             params["branch_reach"] = {"error": f"crowns not mended by the traced branches: {type(e).__name__}: {e}"}
         timings["branch_reach"] = round(time.perf_counter() - t_reach, 3)
@@ -720,15 +723,16 @@ def _stem_top(kd: cKDTree, nodes: list[tuple[float, FloatArray, float]], step: f
 
 
 def _drop_short(stems: list[Stem], tree_id: npt.NDArray[np.int32], height: FloatArray,
-                min_height: float) -> tuple[list[Stem], npt.NDArray[np.int32], list[dict[str, Any]]]:
+                min_height: float) -> tuple[list[Stem], npt.NDArray[np.int32], list[dict[str, Any]], list[int]]:
     """Leaves out trees lower than ``min_height`` and numbers the rest 1, 2, ...
-    Returns the stems kept, the renumbered per-point tree ids and the rejects."""
+    Returns the stems kept, the renumbered per-point tree ids, the rejects,
+    and the kept stems' ids as given (those of ``stems``)."""
     from dataclasses import replace
 
     top = np.full(len(stems) + 1, -np.inf)
     np.maximum.at(top, tree_id, height)
     new_id = np.zeros(len(stems) + 1, np.int32)
-    kept, short = [], []
+    kept, short, given = [], [], []
     for s in stems:
         if top[s.tree_id] < min_height:
             short.append({"x": s.x, "y": s.y, "n_points": int((tree_id == s.tree_id).sum()),
@@ -737,7 +741,8 @@ def _drop_short(stems: list[Stem], tree_id: npt.NDArray[np.int32], height: Float
             continue
         new_id[s.tree_id] = len(kept) + 1
         kept.append(replace(s, tree_id=len(kept) + 1))
-    return kept, new_id[tree_id], short
+        given.append(s.tree_id)
+    return kept, new_id[tree_id], short, given
 
 
 def _skeletons_and_tree_metrics(rows: list[dict[str, Any]], sections: pd.DataFrame, branches: pd.DataFrame,
