@@ -347,6 +347,25 @@ def test_track_skips_a_fragment_narrower_than_max_shrink_allows() -> None:
     assert all(vdt.slicing.centre_radius(sl.xy[pc])[1] == pytest.approx(0.1, abs=0.01) for sl, pc in strict)
 
 
+def test_track_stops_where_a_stem_would_thicken_upwards_more_than_max_widening() -> None:
+    """A 10 cm stem to 2.25 m whose line then runs into something widening by
+    a sixth every half metre (a neighbour's crown round its thin top): each
+    step is within the growth test, but a stem tapers, and no piece more
+    than a fifth wider than the narrowest of the last three is taken."""
+    from vdt.slicing import track
+
+    rng = np.random.default_rng(13)
+    t, z = rng.uniform(0, 2 * np.pi, 60000), rng.uniform(0, 4.0, 60000)
+    r = np.where(z < 2.25, 0.05, 0.05 * 1.16 ** (np.floor((z - 2.25) / 0.5) + 1))
+    pts = np.c_[r * np.cos(t), r * np.sin(t), z]
+    plain = track(pts, [0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0.05, step=0.5, thickness=0.05)
+    tapering = track(pts, [0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0.05, step=0.5, thickness=0.05, max_widening=1.2)
+    assert max(sl.s for sl, _ in plain) >= 3.5  # on through the widening
+    # 2.0 is the last slab at 10 cm; at 2.5 the piece is 16 % wider (taken),
+    # at 3.0 35 % (not), and so on
+    assert max(sl.s for sl, _ in tapering) == pytest.approx(2.5)
+
+
 def test_branch_seeds_find_each_branch_where_it_leaves_the_stem() -> None:
     from vdt.slicing import branch_seeds
 

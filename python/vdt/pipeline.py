@@ -67,6 +67,10 @@ UPPER_STEM_MAX_WIDENING = 1.5
 #: kept), not the stem: its slice is a miss (:func:`vdt.slicing.track`).
 UPPER_STEM_MAX_SHRINK = 2.0
 
+#: Nor is it wider than this many times the narrowest of its last three
+#: pieces: an upper stem tapers (:func:`vdt.slicing.track`).
+UPPER_STEM_MAX_TAPER_WIDENING = 1.2
+
 #: Fewest points of a slice component worth measuring.
 MIN_COMPONENT_POINTS = 10
 
@@ -712,10 +716,10 @@ def _stem_top(kd: cKDTree, nodes: list[tuple[float, FloatArray, float]], step: f
     axis = np.array([c for _, c, _ in nodes[-3:]])
     if not np.linalg.norm(axis[-1] - axis[0]) > 0:
         return np.zeros(0, np.intp)
-    rad = max(nodes[-1][2], 0.005)
+    rad = max(min(r for _, _, r in nodes[-3:]), 0.005)  # the narrowest of the last three: the taper carries on
     more = slicing.track(kd, axis[-1], axis[-1] - axis[0], rad, step=step, thickness=thickness, s0=nodes[-1][0],
                          max_misses=2, max_growth=3.0, max_radius=1.5 * rad + 0.01, max_shrink=UPPER_STEM_MAX_SHRINK,
-                         max_thickness=max_thickness)
+                         max_thickness=max_thickness, max_widening=UPPER_STEM_MAX_TAPER_WIDENING)
     line = np.vstack([axis, slicing.axis_points(more)])
     rows = [sl.index[piece] for sl, piece in more]
     rows.append(slicing.tip_points(kd, line, radius=CROWN_TOP_RADIUS, max_length=CROWN_TOP_LENGTH))
@@ -955,7 +959,8 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
         widest = UPPER_STEM_MAX_WIDENING * max(radius, dbh_radius)
         # in the crown the stem is seen through gaps in the leaves: sparse
         # slabs are cut thicker, and a fragment does not stand for the ring
-        upper = dict(max_radius=widest, max_shrink=UPPER_STEM_MAX_SHRINK, max_thickness=max_thickness)
+        upper = dict(max_radius=widest, max_shrink=UPPER_STEM_MAX_SHRINK, max_thickness=max_thickness,
+                     max_widening=UPPER_STEM_MAX_TAPER_WIDENING)
         for tsl, piece in slicing.track(p[wi], start, sl.tangent, rad, step=step, thickness=thickness, s0=sl.s,
                                         **upper):
             add(tsl, wi, piece, float(tsl.centre[2] - axis.base_z), tsl.thickness)
@@ -964,7 +969,9 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
         # often calls it leaf: on from where the wood ran out, through all
         # the tree's points (on the 20-year plot the wood alone stopped
         # tall stems at half their height, below a third of their branches)
-        sl, start, rad = last
+        sl, start, _ = last
+        # from the narrowest of the last three: the taper carries on
+        rad = min(r for _, r in stem_nodes[-3:])
         everything = np.arange(len(p))
         tree_kd = cKDTree(p)
         for tsl, piece in slicing.track(tree_kd, start, sl.tangent, rad, step=step, thickness=thickness, s0=sl.s,

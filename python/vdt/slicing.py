@@ -507,6 +507,7 @@ def track(
     max_radius: float = np.inf,
     max_shrink: float = np.inf,
     max_thickness: float | None = None,
+    max_widening: float = np.inf,
 ) -> list[tuple[Slice, npt.NDArray[np.intp]]]:
     """Follows a stem (or branch) slice by slice from a known point.
 
@@ -525,6 +526,10 @@ def track(
     the radius over ``max_shrink`` is a fragment, not the ring (a twig
     crossing the slab, or the few points of a ring the wood score kept),
     and counts as a miss too: a stem tapers, it does not halve in a step.
+    Nor does it thicken upwards: a piece wider than ``max_widening`` times
+    the narrowest of the last three is a miss (in an interlocked crown the
+    slabs round a stem's thin top take in the branches round it, a
+    neighbour's too, and each step's piece is a little wider).
     Where a slab holds no piece, it is cut again twice as thick, and again,
     up to ``max_thickness``, before it counts as a miss: an upper stem in
     the crown is seen through gaps in the leaves, a handful of points per
@@ -548,6 +553,8 @@ def track(
             the next (default: any).
         max_thickness: Thickest slab (m) cut where a thinner one holds no
             piece (default: ``thickness`` only).
+        max_widening: Largest factor a piece may be wider by than the
+            narrowest of the last three (default: any).
 
     Returns:
         ``(slice, piece)`` pairs: the :class:`Slice` (all its points, centred
@@ -575,13 +582,15 @@ def track(
     while max_thickness is not None and 2 * thicknesses[-1] <= max_thickness + 1e-9:
         thicknesses.append(2 * thicknesses[-1])
     r, s, misses = float(radius), float(s0), 0
+    recent = [r]  # the last three pieces' radii
     while len(out) < max_slices:
         s += step
         c_pred = c + step * t
         u, v = _frame(t)
         found = None
         for th in thicknesses:
-            found = _piece_at(kd, c_pred, t, u, v, r, th, min(max_growth * r, max_radius), r / max_shrink)
+            found = _piece_at(kd, c_pred, t, u, v, r, th, min(max_growth * r, max_radius, max_widening * min(recent)),
+                              r / max_shrink)
             if found is not None:
                 break
         if found is None:
@@ -603,6 +612,7 @@ def track(
         t = t + move / np.linalg.norm(move)
         t /= np.linalg.norm(t)
         c, r = new_c, max(r_new, 0.005)
+        recent = (recent + [r])[-3:]
     return out
 
 
