@@ -18,7 +18,9 @@ true one) is compared with its truth:
   that branch if its origin, where its axis meets the stem's, is within
   35 cm of the true one. Where two traced branches find the same one, the
   nearer origin counts and the other is a false one;
-- stem volume: the skeleton's frusta against the true sections (area x 0.5 m).
+- stem volume: the skeleton's frusta against the true sections (area x 0.5 m);
+- stem top: how far short of the stem's true end (arc length) its
+  measured sections stop, the share within 0.5 m and the median.
 
 Ten trees are few: one tree is 10 % of a plot's shares. ``--seeds N``
 measures each age at N plots (its benchmark seed, then seeds 3, 4, ...)
@@ -55,7 +57,8 @@ PLOTS = (("rubber-5y", 0), ("rubber-10y", 1), ("rubber-20y", 2))
 
 HEAD = ("| plot | trees found | height within 0.2 m (MAE) | N-S width within 0.3 m (MAE) | "
         "E-W width within 0.3 m (MAE) | tilt within 1 deg (MAE) | branches found | length within 20 % | "
-        "angle within 5 deg | traced that are true | branch count error | stem volume / truth | time (s) |")
+        "angle within 5 deg | traced that are true | branch count error | stem volume / truth | "
+        "stem top within 0.5 m (median shortfall) | time (s) |")
 
 
 def evaluate(preset: str, seed: int, draw: int = 0) -> dict[str, list[float]]:
@@ -70,7 +73,7 @@ def evaluate(preset: str, seed: int, draw: int = 0) -> dict[str, list[float]]:
     t0 = time.perf_counter()
     res = vdt.measure_plot(scan, progress=False, branch_step=0.25, seed=draw)
     raw: dict[str, list[float]] = {k: [] for k in ("height", "crown_width_ns", "crown_width_ew", "tilt", "volume",
-                                                   "count_error", "length_ok", "angle_ok")}
+                                                   "stem_top", "count_error", "length_ok", "angle_ok")}
     raw.update(time=[time.perf_counter() - t0], n_true_trees=[len(scan.truth.trees)], found=[0], n_true_b=[0],
                n_found_b=[0], n_ours_b=[0])
     truth, sec = scan.truth.trees, scan.truth.sections
@@ -93,6 +96,8 @@ def evaluate(preset: str, seed: int, draw: int = 0) -> dict[str, list[float]]:
         got = t.loc[d.idxmin()]
         for k in ("height", "crown_width_ns", "crown_width_ew", "tilt"):
             raw[k].append(abs(float(got[k]) - float(tr[k])))
+        # how far short of the stem's true end (arc length) its sections stop
+        raw["stem_top"].append(float(tr["stem_length"]) - float(got["stem_top"]))
         ts = sec[(sec.tree_id == tr["tree_id"]) & (sec.kind == "stem")]
         raw["volume"].append(float(got["stem_volume"]) / float((ts["area"] * 0.5).sum()))
         tb = sec[(sec.tree_id == tr["tree_id"]) & (sec.kind == "branch_base")].reset_index(drop=True)
@@ -149,13 +154,15 @@ def row(label: str, raw: dict[str, list[float]]) -> str:
         return f"{np.mean(e <= tol):.0%} ({np.mean(e):.2f})" if len(e) else "--"
 
     pct = lambda a, b: f"{a / b:.0%}" if b else "--"  # noqa: E731
+    short = np.array(raw["stem_top"])
+    top = f"{np.mean(np.abs(short) <= 0.5):.0%} ({np.median(short):.2f})" if len(short) else "--"
     found, n_true = sum(raw["found"]), sum(raw["n_true_trees"])
     n_found_b, n_true_b, n_ours_b = sum(raw["n_found_b"]), sum(raw["n_true_b"]), sum(raw["n_ours_b"])
     return (f"| {label} | {found}/{n_true} | {cell('height', 0.2)} | {cell('crown_width_ns', 0.3)} | "
             f"{cell('crown_width_ew', 0.3)} | {cell('tilt', 1.0)} | {n_found_b}/{n_true_b} ({pct(n_found_b, n_true_b)}) | "
             f"{pct(sum(raw['length_ok']), n_found_b)} | {pct(sum(raw['angle_ok']), n_found_b)} | "
             f"{pct(n_found_b, n_ours_b)} | {np.mean(raw['count_error']):.1f} (mean) | "
-            f"{np.median(raw['volume']):.2f} (median) | {sum(raw['time']):.0f} |")
+            f"{np.median(raw['volume']):.2f} (median) | {top} | {sum(raw['time']):.0f} |")
 
 
 def main() -> None:
@@ -170,7 +177,7 @@ def main() -> None:
         n_draws = int(args[k + 1])
         del args[k:k + 2]
     only = args  # e.g. ``rubber-10y``: just that age
-    rows = [HEAD, "|" + " --- |" * 13]
+    rows = [HEAD, "|" + " --- |" * 14]
     print(HEAD, flush=True)
     for preset, seed in [p for p in PLOTS if not only or p[0] in only]:
         seeds = [seed] + list(range(3, 3 + n_seeds - 1))
