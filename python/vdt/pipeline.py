@@ -384,11 +384,11 @@ def measure_plot(
             are then found where they leave the stem above the crown base
             and followed outwards (:func:`vdt.slicing.branch_seeds`,
             :func:`vdt.slicing.track`); default None, stems only. Over
-            30 simulated rubber trees per age, 88 and 81 % of branches
+            90 simulated rubber trees per age, 88 and 81 % of branches
             are found at 5 and 10 years, their angles within 5 degrees
-            for 93 and 85 % and their lengths within 20 % for 82 and
-            76 %; at 20 years, whose upper stems the crowns below hide,
-            48 % (``benches/RESULTS.md``). The branches also mend the
+            for 94 and 90 % and their lengths within 20 % for 78 and
+            77 %; at 20 years, whose upper stems the crowns below hide,
+            49 % (``benches/RESULTS.md``). The branches also mend the
             segmentation where crowns interlock: each is followed on
             through the plot's points past where its tree's share of them
             stops (:func:`vdt.slicing.follow_on`,
@@ -396,8 +396,11 @@ def measure_plot(
             tree's in a second segmentation; crown widths within 0.3 m go
             from 53 / 60 / 67 % (N-S) and 70 / 47 / 37 % (E-W) to 73 / 73
             / 80 % and 83 / 70 / 57 % at 5 / 10 / 20 years, heights within
-            0.2 m at 10 years from 73 to 80 %. A run takes 2.2 to 2.4
-            times as long as one without.
+            0.2 m at 10 years from 73 to 80 %. So does each stem's top,
+            followed on through the plot's points with the leaves round
+            it: 10-year heights within 0.2 m from 72 to 83 % (but 20-year
+            from 80 to 73 %, see ``benches/RESULTS.md``). A run takes 2.2
+            to 2.4 times as long as one without.
         min_tree_height: A detected stem whose tree does not reach this
             height (m) is a stump, post or shrub: it goes to ``rejected``
             (kind ``"short"``) and its points to no tree.
