@@ -694,7 +694,7 @@ def _traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.
     for m, xy in zip(jobs_meta, jobs_xy):
         if m["kind"] == "stem":
             c2, rad = slicing.centre_radius(xy)
-            nodes.setdefault(m["tree_id"], []).append((m["s"], m["centre"] + c2[0] * m["u"] + c2[1] * m["v"], rad))
+            nodes.setdefault(m["tree_id"], []).append((m["s"], _in_input(m, c2[0], c2[1], np.zeros(3)), rad))
     for tree_id, stem_nodes in nodes.items():
         top = _stem_top(kd, sorted(stem_nodes, key=lambda n: n[0]), stem_step, thickness, max_thickness)
         if len(top):
@@ -1019,7 +1019,8 @@ def _sections_table(meta: list[dict[str, Any]], xys: list[FloatArray], results: 
 
 
 def _in_input(m: dict[str, Any], cx: float, cy: float, offset: FloatArray) -> FloatArray:
-    """The point ``(cx, cy)`` of a slice's plane (``m``: its description) in the input's coordinates."""
+    """The point ``(cx, cy)`` of a slice's plane (``m``: its description)
+    in the input's coordinates (``offset``: the local frame's origin there)."""
     return m["centre"] + cx * m["u"] + cy * m["v"] + offset
 
 
