@@ -71,6 +71,14 @@ UPPER_STEM_MAX_SHRINK = 2.0
 #: pieces: an upper stem tapers (:func:`vdt.slicing.track`).
 UPPER_STEM_MAX_TAPER_WIDENING = 1.2
 
+def _upper_stem(max_thickness: float) -> dict[str, float]:
+    """:func:`vdt.slicing.track`'s options for a stem in the crown, seen
+    through gaps in the leaves: sparse slabs cut up to ``max_thickness``
+    (m), fragments and pieces wider than a taper allows skipped."""
+    return dict(max_shrink=UPPER_STEM_MAX_SHRINK, max_thickness=max_thickness,
+                max_widening=UPPER_STEM_MAX_TAPER_WIDENING)
+
+
 #: Fewest points of a slice component worth measuring.
 MIN_COMPONENT_POINTS = 10
 
@@ -672,7 +680,7 @@ def _traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.
     The stem's are its top (:func:`_stem_top`): where a taller neighbour's
     crown reaches over a tree's upper stem, the first segmentation gives
     the neighbour the stem and the leaves round its top."""
-    _, jobs_xy, jobs_meta, slice_members, branch_rows = first
+    _, _, jobs_meta, slice_members, branch_rows = first
     pieces: dict[tuple[int, int], list[npt.NDArray[np.intp]]] = {}
     for m, members in zip(jobs_meta, slice_members):
         if m["kind"] == "branch":
@@ -691,10 +699,9 @@ def _traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.
         if not passing:
             known.setdefault(b["tree_id"], []).extend(pieces.get((b["tree_id"], b["branch_id"]), []))
     nodes: dict[int, list[tuple[float, FloatArray, float]]] = {}
-    for m, xy in zip(jobs_meta, jobs_xy):
+    for m in jobs_meta:
         if m["kind"] == "stem":
-            c2, rad = slicing.centre_radius(xy)
-            nodes.setdefault(m["tree_id"], []).append((m["s"], _in_input(m, c2[0], c2[1], np.zeros(3)), rad))
+            nodes.setdefault(m["tree_id"], []).append((m["s"], *m["axis_node"]))
     for tree_id, stem_nodes in nodes.items():
         top = _stem_top(kd, sorted(stem_nodes, key=lambda n: n[0]), stem_step, thickness, max_thickness)
         if len(top):
@@ -721,8 +728,7 @@ def _stem_top(kd: cKDTree, nodes: list[tuple[float, FloatArray, float]], step: f
         return np.zeros(0, np.intp)
     rad = max(min(r for _, _, r in nodes[-3:]), 0.005)  # the narrowest of the last three: the taper carries on
     more = slicing.track(kd, axis[-1], axis[-1] - axis[0], rad, step=step, thickness=thickness, s0=nodes[-1][0],
-                         max_misses=2, max_growth=3.0, max_radius=1.5 * rad + 0.01, max_shrink=UPPER_STEM_MAX_SHRINK,
-                         max_thickness=max_thickness, max_widening=UPPER_STEM_MAX_TAPER_WIDENING)
+                         max_misses=2, max_growth=3.0, max_radius=1.5 * rad + 0.01, **_upper_stem(max_thickness))
     line = np.vstack([axis, slicing.axis_points(more)])
     rows = [sl.index[piece] for sl, piece in more]
     rows.append(slicing.tip_points(kd, line, radius=CROWN_TOP_RADIUS, max_length=CROWN_TOP_LENGTH))
@@ -921,6 +927,8 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
                              "is_dbh": sl.is_dbh and kind == "stem", "kind": kind,
                              "branch_id": branch_id if kind != "cut" else -1,
                              "component": 0 if kind != "cut" else comp, "centre": sl.centre, "u": sl.u, "v": sl.v})
+            if kind == "stem":  # its axis point and radius, as fitted above
+                new_meta[-1]["axis_node"] = stem_nodes[-1]
             new_members.append(idx[point_index[sl.index[g]]])
             comp += 1 if kind == "cut" else 0
 
@@ -960,10 +968,7 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
     if last is not None:
         sl, start, rad = last
         widest = UPPER_STEM_MAX_WIDENING * max(radius, dbh_radius)
-        # in the crown the stem is seen through gaps in the leaves: sparse
-        # slabs are cut thicker, and a fragment does not stand for the ring
-        upper = dict(max_radius=widest, max_shrink=UPPER_STEM_MAX_SHRINK, max_thickness=max_thickness,
-                     max_widening=UPPER_STEM_MAX_TAPER_WIDENING)
+        upper = dict(max_radius=widest, **_upper_stem(max_thickness))
         for tsl, piece in slicing.track(p[wi], start, sl.tangent, rad, step=step, thickness=thickness, s0=sl.s,
                                         **upper):
             add(tsl, wi, piece, float(tsl.centre[2] - axis.base_z), tsl.thickness)
