@@ -390,6 +390,33 @@ def test_branch_seeds_find_each_branch_where_it_leaves_the_stem() -> None:
         assert seed.radius < 0.05
 
 
+@pytest.mark.parametrize("lean_deg", [0.0, 10.0])
+def test_a_steep_branch_is_followed_back_to_where_it_leaves_the_stem(lean_deg) -> None:
+    """A branch 25 degrees off a stem (vertical, or leaning 10 degrees away
+    from it): its points in the shell round the stem are half a metre and
+    more up the branch, and its line meets the stem's axis lower than a
+    line back at 45 degrees would (about 0.35 m lower here)."""
+    from vdt.slicing import branch_seeds
+
+    rng = np.random.default_rng(6)
+    lean = np.radians(lean_deg)
+    t = np.array([-np.sin(lean), 0.0, np.cos(lean)])  # the stem leans away from the branch
+    stem = _tube([0.0, 0.0, 0.0], t, 0.12, 8.0, 80000, rng)
+    origin = 4.0 * t
+    a = np.radians(25.0 - lean_deg)  # 25 degrees from the stem, on the side it leans from
+    d = np.array([np.sin(a), 0.0, np.cos(a)])
+    branch = _tube(origin, d, 0.035, 2.5, 15000, rng)
+    branch = branch[np.linalg.norm(np.cross(branch - origin, t), axis=1) > 0.11]  # outside the stem
+    pts = np.vstack([stem, branch])
+    centres = np.outer(np.arange(0.0, 8.5, 0.5), t)
+    seeds = branch_seeds(pts, centres, np.full(17, 0.12), z_min=3.0)
+    assert len(seeds) == 1
+    assert _angle_deg(seeds[0].direction, d) < 3.0
+    assert np.linalg.norm(seeds[0].origin - origin) < 0.1
+    # s0 runs from the origin to the seed's centre, along the branch
+    assert np.linalg.norm(seeds[0].origin + seeds[0].s0 * seeds[0].direction - seeds[0].centre) < 1e-9
+
+
 def test_branch_seeds_leave_out_what_does_not_grow_from_the_stem() -> None:
     """A neighbour's branch passing the stem sideways and a cluster hanging
     downwards are no branches of this stem; the one growing out of it is."""
@@ -538,20 +565,36 @@ def test_a_branch_track_that_dies_at_once_is_tried_again(n_points, seed_radius, 
     assert len(stub) < 3
 
 
+def _seed(origin, d):
+    d = np.asarray(d, float) / np.linalg.norm(d)
+    return slicing.BranchSeed(centre=np.asarray(origin, float) + 0.3 * d, direction=d, origin=np.asarray(origin, float),
+                              s0=0.3, radius=0.03, n_points=50)
+
+
 def test_a_branch_traced_from_two_seeds_counts_once():
     d = np.array([1.0, 0.0, 1.0]) / np.sqrt(2.0)
     side = np.array([0.0, 1.0, 0.0])
     first = np.outer(np.arange(0.25, 2.0, 0.25), d)
-    earlier = [slicing._axis_tree(first)]
+    earlier = [(slicing._axis_tree(first), _seed([0.0, 0.0, 0.0], d))]
     # the same branch from a seed on its other side: centres 3 cm off, cut
     # half a step apart, so its slices share no points with the first's
-    again = np.outer(np.arange(0.37, 2.0, 0.25), d) + 0.03 * side
-    assert slicing._traced_again(again, earlier)
-    # a branch of the same whorl, 30 degrees round: they part within decimetres
+    # (and the seed a little higher, its line a little off)
     c, s_ = np.cos(np.radians(30)), np.sin(np.radians(30))
-    sibling = np.outer(np.arange(0.25, 2.0, 0.25), np.array([c * d[0], s_ * d[0], d[2]]))
-    assert not slicing._traced_again(sibling, earlier)
-    assert not slicing._traced_again(again, [])
+    again = np.outer(np.arange(0.37, 2.0, 0.25), d) + 0.03 * side
+    assert slicing._traced_again(again, _seed([0.0, 0.0, 0.5], [c * d[0], s_ * d[0], d[2]]), earlier)
+    # a branch of the same whorl, 30 degrees round: they part within decimetres
+    sibling_d = np.array([c * d[0], s_ * d[0], d[2]])
+    sibling = np.outer(np.arange(0.25, 2.0, 0.25), sibling_d)
+    assert not slicing._traced_again(sibling, _seed([0.0, 0.0, 0.0], sibling_d), earlier)
+    assert not slicing._traced_again(again, _seed([0.0, 0.0, 0.0], d), [])
+    # a trace onto another twig of the branch: its axis parts from the first
+    # at once, but it leaves the stem where the first does, 5 degrees off
+    c5, s5 = np.cos(np.radians(5)), np.sin(np.radians(5))
+    twig_d = np.array([c5 * d[0], s5 * d[0], d[2]])
+    twig = np.outer(np.arange(0.25, 2.0, 0.25), sibling_d)  # runs off as the sibling does
+    assert slicing._traced_again(twig, _seed([0.0, 0.0, 0.1], twig_d), earlier)
+    # ... but not from 30 cm higher up the stem
+    assert not slicing._traced_again(twig, _seed([0.0, 0.0, 0.3], twig_d), earlier)
 
 
 def _stem_with_branches(rng, branches, stem_radius=0.15, height=8.0, n_stem=60000, n_branch=8000):
@@ -574,13 +617,13 @@ def _stem_with_branches(rng, branches, stem_radius=0.15, height=8.0, n_stem=6000
 
 def test_trace_branches_follows_each_branch_to_its_end():
     rng = np.random.default_rng(3)
-    # zeniths of 45 degrees and more: a steeper seed is followed back to the
-    # stem at 45 degrees (branch_seeds), so its origin reads high
-    truth = [(3.0, 0.0, 45.0, 2.0), (4.0, 120.0, 60.0, 1.5), (5.0, 240.0, 50.0, 2.5)]
+    # the steepest, 30 degrees off the stem, leaves it 0.2 m lower than a
+    # line back at 45 degrees from its seed would say
+    truth = [(3.0, 0.0, 45.0, 2.0), (4.0, 120.0, 60.0, 1.5), (5.0, 240.0, 50.0, 2.5), (6.0, 0.0, 30.0, 1.5)]
     pts, label = _stem_with_branches(rng, truth)
     centres = np.c_[np.zeros(15), np.zeros(15), np.arange(0.5, 8.0, 0.5)]
     traced = slicing.trace_branches(pts, label >= 0, centres, np.full(15, 0.15), z_min=2.0)
-    assert len(traced) == 3
+    assert len(traced) == 4
     for b, (z0, az, zen, length) in zip(traced, truth):  # lowest first
         assert b.length == pytest.approx(length, rel=0.05)
         assert b.included_angle == pytest.approx(zen, abs=5.0)
@@ -595,7 +638,7 @@ def test_trace_branches_follows_each_branch_to_its_end():
     again = slicing.trace_branches(pts, np.arange(len(pts)), centres, np.full(15, 0.15), z_min=2.0, kd=cKDTree(pts))
     assert [b.length for b in again] == [b.length for b in traced]
     # none above the stem's measured top, none below z_min
-    assert slicing.trace_branches(pts, label >= 0, centres, np.full(15, 0.15), z_min=5.5) == []
+    assert slicing.trace_branches(pts, label >= 0, centres, np.full(15, 0.15), z_min=6.5) == []
 
 
 def test_trace_branches_says_what_is_wrong_with_its_input():

@@ -718,6 +718,21 @@ def _lines(q: FloatArray, tol: float, min_points: int, rng: np.random.Generator,
     return out
 
 
+def _stem_direction(centres: FloatArray, z: float) -> FloatArray:
+    """The stem's direction (unit, upwards) at height ``z`` (m): the principal
+    axis of its centres ``(m, 3)`` within 0.75 m, or of the nearest two
+    (two neighbouring centres alone tilt it by their jitter)."""
+    dz = np.abs(centres[:, 2] - z)
+    t = principal_direction(centres[(dz <= 0.75) | (dz <= np.sort(dz)[1])])
+    return -t if t[2] < 0 else t
+
+
+#: Smallest angle (degrees) between a branch seed's line and the stem that
+#: :func:`branch_seeds` follows back to its closest approach to the stem axis;
+#: a steeper line is followed back as if it left at this angle.
+MIN_SEED_ANGLE = 20.0
+
+
 @dataclass(frozen=True)
 class BranchSeed:
     """Where a first-order branch leaves the stem, from :func:`branch_seeds`.
@@ -868,11 +883,17 @@ def branch_seeds(
         outward = np.array([centre[0] - sx, centre[1] - sy, 0.0])
         if float(d @ outward) < 0:
             d = -d
-        horiz = float(np.hypot(d[0], d[1]))
         dist = float(np.hypot(*outward[:2]))
-        # back along the branch to the stem axis; a near-vertical fit says
-        # little about where it left, so go back horizontally at most 45 deg
-        s0 = dist / max(horiz, np.sqrt(0.5))
+        # back along the branch's line to where it passes closest to the stem
+        # axis, the line there along the stem (which may lean): where it left.
+        # A line near the stem's own direction crosses it anywhere, so none is
+        # taken as steeper than MIN_SEED_ANGLE
+        t = _stem_direction(c, float(centre[2]))
+        w0 = centre - np.array([sx, sy, centre[2]])
+        cos = float(d @ t)
+        sin = float(np.sqrt(max(1.0 - cos * cos, 1e-12)))
+        s0 = (float(d @ w0) - cos * float(t @ w0)) / (sin * sin)
+        s0 = float(np.clip(s0, 0.0, dist / max(sin, np.sin(np.radians(MIN_SEED_ANGLE)))))
         origin = centre - s0 * d
         miss = float(np.hypot(origin[0] - np.interp(origin[2], c[:, 2], c[:, 0]),
                               origin[1] - np.interp(origin[2], c[:, 2], c[:, 1])))
@@ -896,6 +917,10 @@ def branch_seeds(
 #: A trace whose centres lie within this distance (m) of an earlier trace's
 #: axis, for more than half of its slices, is that branch again (:func:`trace_branches`).
 SAME_BRANCH_DISTANCE = 0.08
+#: Two seeds leaving the stem within this distance (m) of each other ...
+SAME_START_DISTANCE = 0.2
+#: ... and within this angle (degrees) of one direction are one branch (:func:`trace_branches`).
+SAME_START_ANGLE = 10.0
 
 
 @dataclass(frozen=True)
@@ -963,17 +988,36 @@ def _axis_tree(axis: FloatArray) -> Any:
     return cKDTree(np.vstack([(axis[:-1] + f * np.diff(axis, axis=0)).reshape(-1, 3), axis[-1:]]))
 
 
-def _traced_again(axis: FloatArray, earlier: list[Any]) -> bool:
-    """Whether a branch's axis points ``(k, 3)`` run along an earlier trace's
-    (``earlier``: their :func:`_axis_tree`).
+def _runs_along(axis: FloatArray, kd: Any) -> bool:
+    """Whether a trace's axis points ``(k, 3)`` run along another trace's
+    axis (``kd``: its :func:`_axis_tree`): more than half within
+    :data:`SAME_BRANCH_DISTANCE` of it."""
+    return float(np.mean(kd.query(axis)[0] <= SAME_BRANCH_DISTANCE)) > 0.5
+
+
+def _traced_again(axis: FloatArray, seed: BranchSeed, earlier: list[tuple[Any, BranchSeed]]) -> bool:
+    """Whether a branch's axis points ``(k, 3)`` and seed are an earlier
+    trace's again (``earlier``: their :func:`_axis_tree` and seed).
 
     A thick branch's points in the shell round the stem can hold two
     lines, one along each side, and so two seeds. Their slices need share
     no points (they are cut at other places along the branch), but their
-    centres lie on one axis, where the branches of a whorl part within a
-    few decimetres. Of the 57 second traces on three 10-year plots, this
-    drops 37; a test of shared points dropped 15 (and none this keeps)."""
-    return any(float(np.mean(kd.query(axis)[0] <= SAME_BRANCH_DISTANCE)) > 0.5 for kd in earlier)
+    centres lie on one axis (:func:`_runs_along`), where the branches of a
+    whorl part within a few decimetres. Of the 57 second traces on three
+    10-year plots, this drops 37; a test of shared points dropped 15 (and
+    none this keeps).
+
+    Or the second trace parts from the first further out, onto another of
+    the branch's twigs, while both seeds leave the stem at one place
+    (origins within :data:`SAME_START_DISTANCE`) in one direction (within
+    :data:`SAME_START_ANGLE`). On three simulated 20-year plots this
+    drops 18 of the 41 second traces left, and on a 10-year one one true
+    branch in 94 (15 degrees apart lost six: there branches leave beside
+    each other 15 to 20 degrees round)."""
+    cos = np.cos(np.radians(SAME_START_ANGLE))
+    return any(_runs_along(axis, kd) or (float(np.linalg.norm(seed.origin - other.origin)) <= SAME_START_DISTANCE
+                                         and float(seed.direction @ other.direction) >= cos)
+               for kd, other in earlier)
 
 
 def trace_branches(
@@ -1051,22 +1095,19 @@ def trace_branches(
     if kd is None:
         kd = cKDTree(p)
     out: list[TracedBranch] = []
-    earlier: list[Any] = []  # the axes of the branches traced so far
+    earlier: list[tuple[Any, BranchSeed]] = []  # the branches traced so far: axes and seeds
     for found in branch_seeds(p[w], centres, r[order], z_min=z_min, seed=seed):
         tracked, th = _track_branch(kd, found, step, thickness)
         if len(tracked) < 3:
             continue
         axis = axis_points(tracked)
-        if _traced_again(axis, earlier):
+        if _traced_again(axis, found, earlier):
             continue
-        earlier.append(_axis_tree(axis))
+        earlier.append((_axis_tree(axis), found))
         # the included angle: between the stem's direction where the branch
-        # leaves (from its centres within 0.75 m, or the nearest two: two
-        # neighbouring centres alone tilt it by their jitter) and the
-        # branch's direction there (the seed cluster's axis: the chord to
-        # pieces further out bends with the leaves round them)
-        dz = np.abs(centres[:, 2] - found.origin[2])
-        t = principal_direction(centres[(dz <= 0.75) | (dz <= np.sort(dz)[1])])
+        # leaves and the branch's direction there (the seed cluster's axis:
+        # the chord to pieces further out bends with the leaves round them)
+        t = _stem_direction(centres, float(found.origin[2]))
         angle = float(np.degrees(np.arccos(np.clip(abs(float(t @ found.direction)), -1.0, 1.0))))
         ends = axis[-3:]
         beyond = extent_along(kd, ends[-1], ends[-1] - ends[0]) if np.linalg.norm(ends[-1] - ends[0]) > 0 else 0.0
@@ -1164,7 +1205,7 @@ def passing_traces(axes: list[FloatArray], owners: npt.ArrayLike) -> npt.NDArray
     A branch that touches a neighbour's stem gives the neighbour a seed
     where they touch (it points at that stem and joins it), and the
     neighbour's trace of it starts on the branch's own trace and runs along
-    it (:func:`_traced_again`'s test of a second trace). Where two traces
+    it (:func:`_runs_along`, a test of a second trace). Where two traces
     start on each other, neither can be told: both are passing.
 
     Args:
@@ -1197,6 +1238,6 @@ def passing_traces(axes: list[FloatArray], owners: npt.ArrayLike) -> npt.NDArray
     everything = cKDTree(np.vstack([t.data for t in trees]))
     for i, a in enumerate(lines):
         near = np.unique(which[everything.query_ball_point(a[0], SAME_BRANCH_DISTANCE)])
-        out[i] = any(own[j] != own[i] and _traced_again(a, [trees[j]]) for j in near)
+        out[i] = any(own[j] != own[i] and _runs_along(a, trees[j]) for j in near)
     return out
 
