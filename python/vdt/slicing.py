@@ -788,6 +788,17 @@ def branch_seeds(
     10-year rubber plot these two tests drop about three in four false
     seeds and fewer than one true branch in ten.
 
+    Where a branch left is where its line, followed back, passes closest
+    to the stem's axis (the axis there, leaning or not; a line within
+    :data:`MIN_SEED_ANGLE` of the stem's direction is followed back as if
+    at that angle). The shell is decimetres out, and a branch 20 degrees
+    off the stem leaves it about a metre below its seed cluster: followed
+    back at 45 degrees from the vertical instead, as before 2026-12-18,
+    the origins of such steep branches read 0.3 to 0.6 m high, and on
+    three simulated 20-year plots the branches found within 35 cm of their
+    true origins rose from 186 to 199 of 377 with this (and at 10 years
+    from 91 to 94 of 105).
+
     Branches of a whorl leave the stem side by side, and their points
     in the shell touch: one cluster. So each cluster is split into the
     straight lines it holds (points within ``line_tolerance`` metres of a
@@ -1012,7 +1023,7 @@ def _traced_again(axis: FloatArray, seed: BranchSeed, earlier: list[tuple[Any, B
     (origins within :data:`SAME_START_DISTANCE`) in one direction (within
     :data:`SAME_START_ANGLE`). On three simulated 20-year plots this
     drops 18 of the 41 second traces left, and on a 10-year one one true
-    branch in 94 (15 degrees apart lost six: there branches leave beside
+    branch in 94 (25 cm and 15 degrees apart lost six: there branches leave beside
     each other 15 to 20 degrees round)."""
     cos = np.cos(np.radians(SAME_START_ANGLE))
     return any(_runs_along(axis, kd) or (float(np.linalg.norm(seed.origin - other.origin)) <= SAME_START_DISTANCE
