@@ -43,6 +43,7 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -59,6 +60,59 @@ HEAD = ("| plot | trees found | height within 0.2 m (MAE) | N-S width within 0.3
         "E-W width within 0.3 m (MAE) | tilt within 1 deg (MAE) | branches found | length within 20 % | "
         "angle within 5 deg | traced that are true | branch count error | stem volume / truth | "
         "stem top within 0.5 m (median shortfall) | time (s) |")
+
+
+def point_labels(scene: Any, scan: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Each scanned point's true tree and first-order branch (the branch's
+    part id; 0 the stem, -1 none), from the simulator's labels."""
+    a = scan.points.attributes
+    point_tree = np.asarray(a["tree_id"])
+    point_branch = np.full(len(point_tree), -1, np.int32)
+    for tree in scene.trees:
+        on = point_tree == tree.tree_id
+        point_branch[on] = tree.first_order(np.asarray(a["part_id"])[on])
+    return point_tree, point_branch
+
+
+def match_branches(true_branches: Any, tree_id: int, points: list[np.ndarray], origins: np.ndarray,
+                   point_tree: np.ndarray, point_branch: np.ndarray) -> list[tuple[int, int]]:
+    """Which traced branches find which true ones, as ``(true row, traced
+    row)`` pairs.
+
+    A traced branch follows the true first-order branch most of the points
+    of its slices (``points[j]``, rows of the labels) come from; it finds
+    that branch if its origin (``origins[j]``, where its axis meets the
+    stem's) is within :data:`MATCH` of the true one (the truth's base
+    section centre less its arc length ``s`` along the tangent). Of two
+    traces of one branch the nearer origin counts.
+
+    Args:
+        true_branches: The truth's ``branch_base`` sections of the tree.
+        tree_id: The true tree's id.
+        points, origins: Per traced branch, its points and origin ``(3,)``
+            (m, in the labels' coordinates).
+        point_tree, point_branch: Every point's true tree and first-order branch.
+    """
+    part_of = {int(p): i for i, p in enumerate(true_branches["part_id"])}
+    ident = np.full(len(points), -1)
+    for j, pts in enumerate(points):
+        pts = pts[point_branch[pts] >= 0]
+        if len(pts):
+            pairs, counts = np.unique(np.c_[point_tree[pts], point_branch[pts]], axis=0, return_counts=True)
+            tree_k, branch_k = pairs[counts.argmax()]
+            if tree_k == tree_id and branch_k in part_of:
+                ident[j] = part_of[int(branch_k)]
+    true_origin = (true_branches[["x", "y", "z"]].to_numpy()
+                   - true_branches[["s"]].to_numpy() * true_branches[["tx", "ty", "tz"]].to_numpy())
+    out = []
+    for i in range(len(true_branches)):
+        cand = np.flatnonzero(ident == i)
+        if not len(cand):
+            continue
+        dist = np.linalg.norm(np.asarray(origins)[cand] - true_origin[i], axis=1)
+        if dist.min() <= MATCH:
+            out.append((i, int(cand[dist.argmin()])))
+    return out
 
 
 def evaluate(preset: str, seed: int, draw: int = 0) -> dict[str, list[float]]:
@@ -78,13 +132,7 @@ def evaluate(preset: str, seed: int, draw: int = 0) -> dict[str, list[float]]:
                n_found_b=[0], n_ours_b=[0])
     truth, sec = scan.truth.trees, scan.truth.sections
     t = res.trees
-    # each scanned point's true tree and first-order branch (0 the stem, -1 none)
-    a = scan.points.attributes
-    point_tree = np.asarray(a["tree_id"])
-    point_branch = np.full(len(point_tree), -1, np.int32)
-    for tree in scene.trees:
-        on = point_tree == tree.tree_id
-        point_branch[on] = tree.first_order(np.asarray(a["part_id"])[on])
+    point_tree, point_branch = point_labels(scene, scan)
     slice_id = res.labels["slice_id"]
     by_slice = np.argsort(slice_id, kind="stable")
     bounds = np.searchsorted(slice_id[by_slice], np.arange(int(slice_id.max()) + 2))
@@ -107,31 +155,12 @@ def evaluate(preset: str, seed: int, draw: int = 0) -> dict[str, list[float]]:
         raw["count_error"].append(abs(len(fb) - len(tb)))
         if not len(fb) or not len(tb):
             continue
-        # which true branch each traced one followed: the most common
-        # (tree, first-order branch) among the points of its slices
-        part_of = {int(p): i for i, p in enumerate(tb["part_id"])}
-        ident = np.full(len(fb), -1)
         sections = res.sections[res.sections.tree_id == got["tree_id"]]
-        for j, b in fb.iterrows():
+        points = []
+        for _, b in fb.iterrows():
             ids = sections.loc[sections.branch_id == b["branch_id"], "section_id"].to_numpy()
-            pts = np.concatenate([by_slice[bounds[k]:bounds[k + 1]] for k in ids]) if len(ids) else np.zeros(0, int)
-            pts = pts[point_branch[pts] >= 0]
-            if len(pts):
-                pairs, counts = np.unique(np.c_[point_tree[pts], point_branch[pts]], axis=0, return_counts=True)
-                tree_k, branch_k = pairs[counts.argmax()]
-                if tree_k == tr["tree_id"] and branch_k in part_of:
-                    ident[j] = part_of[int(branch_k)]
-        # origins: where each branch's axis meets the stem's (a traced
-        # branch's x, y, z; the truth's base section centre less its arc
-        # length s along the tangent)
-        true_origin = tb[["x", "y", "z"]].to_numpy() - tb[["s"]].to_numpy() * tb[["tx", "ty", "tz"]].to_numpy()
-        ours = fb[["x", "y", "z"]].to_numpy()
-        for i in range(len(tb)):
-            cand = np.flatnonzero(ident == i)
-            dist = np.linalg.norm(ours[cand] - true_origin[i], axis=1)
-            if not len(cand) or dist.min() > MATCH:
-                continue
-            j = cand[dist.argmin()]
+            points.append(np.concatenate([by_slice[bounds[k]:bounds[k + 1]] for k in ids]) if len(ids) else np.zeros(0, int))
+        for i, j in match_branches(tb, int(tr["tree_id"]), points, fb[["x", "y", "z"]].to_numpy(), point_tree, point_branch):
             raw["n_found_b"][0] += 1
             raw["length_ok"].append(abs(fb.loc[j, "length"] / tb.loc[i, "length"] - 1) <= 0.2)
             raw["angle_ok"].append(abs(fb.loc[j, "included_angle"] - tb.loc[i, "included_angle"]) <= 5.0)
