@@ -27,6 +27,7 @@ shows, and its figures are the ones to record.
 
 from __future__ import annotations
 
+import inspect
 import pickle
 import sys
 import time
@@ -51,12 +52,15 @@ def capture(preset: str, seed: int) -> Path:
 
     calls: dict[int, dict[str, Any]] = {}
     traced = pipeline._trace_branches
+    signature = inspect.signature(traced)
 
-    def keep(p, kd, wood, stem_nodes, z_min, step, thickness, add, branches, tree_id, base_z, seed_):  # type: ignore[no-untyped-def]
-        calls[tree_id] = dict(p=p.copy(), wood=np.array(wood), centres=np.array([c for c, _ in stem_nodes]),
-                              radii=np.array([r for _, r in stem_nodes]), z_min=z_min, step=step,
-                              thickness=thickness, seed=seed_)
-        return traced(p, kd, wood, stem_nodes, z_min, step, thickness, add, branches, tree_id, base_z, seed_)
+    def keep(*args: Any, **kwargs: Any) -> Any:
+        a = signature.bind(*args, **kwargs).arguments  # by name: an argument moved or added does not shift the rest
+        calls[a["tree_id"]] = dict(p=a["p"].copy(), wood=np.array(a["wood"]),
+                                   centres=np.array([c for c, _ in a["stem_nodes"]]),
+                                   radii=np.array([r for _, r in a["stem_nodes"]]), z_min=a["z_min"],
+                                   step=a["step"], thickness=a["thickness"], seed=a["seed"])
+        return traced(*args, **kwargs)
 
     scene = plot(preset, seed=seed)
     scan = scene.scan(seed=seed)

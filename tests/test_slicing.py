@@ -580,10 +580,10 @@ def test_a_branch_traced_from_two_seeds_counts_once():
     # half a step apart, so its slices share no points with the first's
     # (and the seed a little higher, its line a little off)
     c, s_ = np.cos(np.radians(30)), np.sin(np.radians(30))
+    sibling_d = np.array([c * d[0], s_ * d[0], d[2]])  # 30 degrees round
     again = np.outer(np.arange(0.37, 2.0, 0.25), d) + 0.03 * side
-    assert slicing._traced_again(again, _seed([0.0, 0.0, 0.5], [c * d[0], s_ * d[0], d[2]]), earlier)
+    assert slicing._traced_again(again, _seed([0.0, 0.0, 0.5], sibling_d), earlier)
     # a branch of the same whorl, 30 degrees round: they part within decimetres
-    sibling_d = np.array([c * d[0], s_ * d[0], d[2]])
     sibling = np.outer(np.arange(0.25, 2.0, 0.25), sibling_d)
     assert not slicing._traced_again(sibling, _seed([0.0, 0.0, 0.0], sibling_d), earlier)
     assert not slicing._traced_again(again, _seed([0.0, 0.0, 0.0], d), [])

@@ -1023,8 +1023,8 @@ def _traced_again(axis: FloatArray, seed: BranchSeed, earlier: list[tuple[Any, B
     (origins within :data:`SAME_START_DISTANCE`) in one direction (within
     :data:`SAME_START_ANGLE`). On three simulated 20-year plots this
     drops 18 of the 41 second traces left, and on a 10-year one one true
-    branch in 94 (25 cm and 15 degrees apart lost six: there branches leave beside
-    each other 15 to 20 degrees round)."""
+    branch in 94 (25 cm and 15 degrees apart lost six: there branches
+    leave beside each other 15 to 20 degrees round)."""
     cos = np.cos(np.radians(SAME_START_ANGLE))
     return any(_runs_along(axis, kd) or (float(np.linalg.norm(seed.origin - other.origin)) <= SAME_START_DISTANCE
                                          and float(seed.direction @ other.direction) >= cos)
