@@ -85,11 +85,14 @@ def capture(preset: str, seed: int) -> Path:
         tb = sec[(sec.tree_id == true_id) & (sec.kind == "branch_base")].reset_index(drop=True).copy()
         tb[["x", "y", "z"]] -= offset
         trees.append(dict(call, true_id=true_id, point_tree=tree, point_branch=branch, truth=tb))
+    # the whole plot too, in the same coordinates: a tree's branch may go on
+    # through points the segmentation gave a neighbour
+    plot_points = dict(xyz=(xyz - offset).astype(np.float32), tree=point_tree, branch=point_branch)
     CAPTURES.mkdir(parents=True, exist_ok=True)
     path = CAPTURES / f"{preset}_{seed}.pkl"
     tmp = path.with_suffix(".tmp")
     with open(tmp, "wb") as f:
-        pickle.dump(trees, f)
+        pickle.dump(dict(trees=trees, plot=plot_points), f)
     tmp.replace(path)
     return path
 
@@ -101,7 +104,7 @@ def replay(path: Path) -> dict[str, int]:
     from vdt import slicing
 
     with open(path, "rb") as f:
-        trees = pickle.load(f)
+        trees = pickle.load(f)["trees"]
     tot = dict(n_true=0, traced=0, found=0, length_ok=0, angle_ok=0, seconds=0.0)
     for t in trees:
         t0 = time.perf_counter()

@@ -366,6 +366,46 @@ def test_track_stops_where_a_stem_would_thicken_upwards_more_than_max_widening()
     assert max(sl.s for sl, _ in tapering) == pytest.approx(2.5)
 
 
+def test_top_line_steers_past_a_last_fragment_to_the_stems_top() -> None:
+    """A stem leaning 10 degrees, 6 cm thick, to its top at 6 m along its
+    axis, measured every 0.5 m to 4 m, where the last piece was a fragment
+    whose centre lies 25 cm beside it (a twig's). The chord of the last
+    three centres is then 14 degrees off the stem, and a track along it
+    from there cuts beside the stem; along the line of the upper sections
+    the stem is followed to its top."""
+    from vdt.slicing import top_line, track
+
+    rng = np.random.default_rng(21)
+    lean = np.array([math.sin(math.radians(10.0)), 0.0, math.cos(math.radians(10.0))])
+    pts = _tube([0.0, 0.0, 0.0], lean, 0.06, 6.0, 30000, rng)
+    s = np.arange(0.5, 4.01, 0.5)
+    centres = np.outer(s, lean)
+    centres[-1] += [0.0, 0.25, 0.0]
+    radii = np.full(len(s), 0.06)
+    start, d, r = top_line(centres, radii)
+    assert _angle_deg(d, lean) < 5.0
+    assert _angle_deg(centres[-1] - centres[-3], lean) > 13.0
+    assert r == pytest.approx(0.06)
+    along = track(pts, start, d, r, step=0.5, thickness=0.05, s0=4.0, max_misses=4)
+    assert max(sl.s for sl, _ in along) >= 5.5
+    chord = track(pts, centres[-1], centres[-1] - centres[-3], r, step=0.5, thickness=0.05, s0=4.0, max_misses=4)
+    assert max([sl.s for sl, _ in chord], default=4.0) <= 4.5
+
+
+def test_top_line_says_what_it_needs() -> None:
+    from vdt.slicing import top_line
+
+    with pytest.raises(ValueError, match="two centres or more"):
+        top_line([[0.0, 0.0, 1.0]], [0.1])
+    with pytest.raises(ValueError, match="a radius for each"):
+        top_line([[0.0, 0.0, 1.0], [0.0, 0.0, 2.0]], [0.1])
+    with pytest.raises(ValueError, match="length"):
+        top_line([[0.0, 0.0, 1.0], [0.0, 0.0, 2.0]], [0.1, 0.1], length=0.0)
+    # a line pointing down is turned up: a stem's top is above it
+    _, d, _ = top_line([[0.0, 0.0, 2.0], [0.0, 0.0, 1.0]], [0.1, 0.1])
+    assert d[2] == pytest.approx(1.0)
+
+
 def test_branch_seeds_find_each_branch_where_it_leaves_the_stem() -> None:
     from vdt.slicing import branch_seeds
 

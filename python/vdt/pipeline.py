@@ -79,6 +79,24 @@ def _upper_stem(max_thickness: float) -> dict[str, float]:
                 max_widening=UPPER_STEM_MAX_TAPER_WIDENING)
 
 
+#: The stem's top is followed on along the line of its sections in the
+#: upper this many metres (:func:`vdt.slicing.top_line`).
+TOP_LINE_LENGTH = 3.0
+
+
+def _stem_top_options(max_thickness: float) -> dict[str, float]:
+    """:func:`vdt.slicing.track`'s options for the last try at a stem's top
+    (:func:`_slice_tree`): slabs up to twice ``max_thickness`` (m), up to
+    four slices in a row without the stem (its top among the leaves is
+    seen in glimpses), and pieces up to 1.5 times the narrowest of the last
+    three. Over three simulated plots per age (30 trees), with these the
+    stems' tops within 0.5 m went from 80 to 90 % at 5 years, 80 to 95 %
+    at 10 and 47 to 70 % at 20; a top more than 0.5 m too high, from 0 to
+    1 tree at 20 years."""
+    return dict(max_shrink=UPPER_STEM_MAX_SHRINK, max_thickness=2.0 * max_thickness, max_misses=4,
+                max_widening=1.5)
+
+
 #: Fewest points of a slice component worth measuring.
 MIN_COMPONENT_POINTS = 10
 
@@ -985,6 +1003,16 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
         for tsl, piece in slicing.track(tree_kd, start, sl.tangent, rad, step=step, thickness=thickness, s0=sl.s,
                                         max_misses=2, **upper):
             add(tsl, everything, piece, float(tsl.centre[2] - axis.base_z), tsl.thickness)
+            last = (tsl, *stem_nodes[-1])
+        # where that stopped, the stem's last pieces (fragments among the
+        # leaves, often) may have turned the track off the stem: on again
+        # along the line of its upper sections, through longer gaps
+        if len(stem_nodes) >= 3:
+            start, direction, rad = slicing.top_line([c for c, _ in stem_nodes], [r for _, r in stem_nodes],
+                                                     length=TOP_LINE_LENGTH)
+            for tsl, piece in slicing.track(tree_kd, start, direction, rad, step=step, thickness=thickness,
+                                            s0=last[0].s, max_radius=widest, **_stem_top_options(max_thickness)):
+                add(tsl, everything, piece, float(tsl.centre[2] - axis.base_z), tsl.thickness)
     if branch_step is not None and len(stem_nodes) >= 2:
         n_stem = len(new_xy)
         try:
