@@ -89,10 +89,10 @@ def _stem_top_options(max_thickness: float) -> dict[str, float]:
     (:func:`_slice_tree`): slabs up to twice ``max_thickness`` (m), up to
     four slices in a row without the stem (its top among the leaves is
     seen in glimpses), and pieces up to 1.5 times the narrowest of the last
-    three. Over three simulated plots per age (30 trees), with these the
-    stems' tops within 0.5 m went from 80 to 90 % at 5 years, 80 to 95 %
-    at 10 and 47 to 70 % at 20; a top more than 0.5 m too high, from 0 to
-    1 tree at 20 years."""
+    three. Each alone gained less, re-tracking the measured stems of three
+    20-year plots from their last sections: 47 % of their ends within
+    0.5 m of the true tops, 57 % with the thicker slabs, 50 % with the
+    gaps, 70 % with all three from :func:`vdt.slicing.top_line`'s line."""
     return dict(max_shrink=UPPER_STEM_MAX_SHRINK, max_thickness=2.0 * max_thickness, max_misses=4,
                 max_widening=1.5)
 

@@ -467,9 +467,10 @@ def top_line(centres: npt.ArrayLike, radii: npt.ArrayLike, *, length: float = 3.
     the line here is the principal axis of all the centres within
     ``length`` metres of the last one, pointing up; it starts at the last
     centre's foot on that line, with the median radius of the last five.
-    On three simulated 20-year plots (30 trees), following the stems on
-    from there (:func:`vdt.pipeline.measure_plot` does) ended 47 to 70 %
-    of them within 0.5 m of their true tops.
+    :func:`vdt.pipeline.measure_plot` follows stems on from there; over
+    three simulated plots per age (90 trees, each measured three times)
+    that put the stems' ends within 0.5 m of their true tops for 87 / 90
+    / 46 % of trees instead of 70 / 73 / 33 % (5 / 10 / 20 years).
 
     Args:
         centres: The stem's section centres ``(k, 3)`` (m), lowest first (two at least).
