@@ -27,8 +27,8 @@ from numpy.polynomial import Polynomial
 from .pointcloud import points_and_heights, principal_direction
 
 __all__ = ["StemAxis", "Slice", "BranchSeed", "TracedBranch", "stem_axis", "cut_slices", "components", "stem_component",
-           "centre_radius", "axis_points", "extent_along", "track", "branch_seeds", "trace_branches", "follow_on",
-           "tip_points", "passing_traces"]
+           "centre_radius", "axis_points", "top_line", "extent_along", "track", "branch_seeds", "trace_branches",
+           "follow_on", "tip_points", "passing_traces"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -457,7 +457,8 @@ def axis_points(tracked: list[tuple[Slice, npt.NDArray[np.intp]]]) -> FloatArray
     return np.array([sl.point(centre_radius(sl.xy[piece])[0]) for sl, piece in tracked])
 
 
-def top_line(centres: npt.ArrayLike, radii: npt.ArrayLike, *, length: float = 3.0) -> tuple[FloatArray, FloatArray, float]:
+def top_line(centres: npt.ArrayLike, radii: npt.ArrayLike, *,
+             length: float = 3.0) -> tuple[FloatArray, FloatArray, float]:
     """Where a stem goes on above its last sections, to follow it further.
 
     :func:`track` steers by its last few pieces, and at a stem's top in the
