@@ -443,6 +443,41 @@ def test_the_trees_top_is_where_its_highest_point_stands(branched_tree):
     assert np.hypot(tip["x"], tip["y"]) <= 0.01
 
 
+def test_points_the_noise_filter_dropped_are_measured_with_their_tree(branched_tree, monkeypatch):
+    """The statistical outlier filter is for the ground's sake, and in a
+    crown it takes the sparse points of an upper stem. Here it is made to
+    drop every third point of the stem above 5 m: those points come back
+    to the tree before its slices are cut, so they are in its sections
+    (their slice ids say so), and the tree's point count and top are what
+    its labels say."""
+    from vdt import ground
+
+    cloud, _ = branched_tree
+    xyz = cloud.xyz
+    stem_top = np.flatnonzero((np.hypot(xyz[:, 0], xyz[:, 1]) < 0.14) & (xyz[:, 2] > 5.0))
+    dropped = stem_top[::3]
+    real = ground.remove_noise
+
+    def filter_more(c, *args, **kwargs):
+        _, kept = real(c, *args, **kwargs)
+        kept = kept.copy()
+        kept[dropped] = False
+        return c.subset(kept), kept
+
+    monkeypatch.setattr(pipeline, "remove_noise", filter_more)
+    res = vdt.measure_plot(cloud, progress=False, method="limit")
+    lab = res.labels
+    assert (lab["tree_id"][dropped] == 1).all()
+    # cut with the stem's slabs as often as the points the filter kept (a
+    # 5 cm slab every 0.5 m: about one point in ten); before, never
+    kept = np.setdiff1d(stem_top, dropped)
+    rate_dropped, rate_kept = (lab["slice_id"][dropped] > 0).mean(), (lab["slice_id"][kept] > 0).mean()
+    assert rate_kept > 0.05 and rate_dropped == pytest.approx(rate_kept, rel=0.3)
+    row = res.trees.iloc[0]
+    assert row["n_points"] == int((lab["tree_id"] == 1).sum())
+    assert row["height"] == pytest.approx(7.0, abs=0.1)
+
+
 def test_a_section_that_cannot_be_tabled_is_recorded_and_the_others_kept() -> None:
     # a result whose values raise (as a negative area once did) costs its own
     # row's values only, and says why

@@ -554,6 +554,19 @@ def measure_plot(
     # crown tops it dropped still belong to the tree they touch
     dropped_tree = _reattach(dropped_xyz, xyz, tree_of, g.dtm, reach=2.0 * voxel)
     params["segmentation"]["n_reattached"] = int((dropped_tree > 0).sum())
+    # and they are the tree's points from here on: a stem's top among the
+    # leaves is a few points per slab, many of them alone (on three
+    # simulated 20-year plots the filter took 120,000 to 134,000 points of
+    # trees, and without them the stems' last tries reached 50 % of the
+    # tops within 0.5 m, against 70 % with them)
+    back = np.flatnonzero(dropped_tree > 0)
+    point_idx = np.r_[kept_idx, dropped_idx[back]]  # each measured point's row of the input
+    if len(back):
+        bx = dropped_xyz[back]
+        xyz = np.vstack([xyz, bx])
+        height = np.r_[height, bx[:, 2] - g.dtm.height(bx[:, 0], bx[:, 1])]
+        wood = np.r_[wood, np.zeros(len(back), bool)]
+        tree_of = np.r_[tree_of, dropped_tree[back]]
     t = stage("segmentation", t)
 
     # --- per tree: axis, slices, components -----------------------------
@@ -575,16 +588,14 @@ def measure_plot(
 
     # --- per-point labels over the input --------------------------------
     tree_id = np.zeros(n_input, np.int32)
-    tree_id[kept_idx] = tree_of
-    tree_id[dropped_idx] = dropped_tree
+    tree_id[point_idx] = tree_of
     wood_leaf = np.zeros(n_input, np.uint8)
     code = np.where(tree_of > 0, np.where(wood, WOOD_LEAF_CODES["wood"], WOOD_LEAF_CODES["leaf"]),
                     WOOD_LEAF_CODES["not_tree"])
-    wood_leaf[kept_idx] = code
-    wood_leaf[dropped_idx[dropped_tree > 0]] = WOOD_LEAF_CODES["leaf"]
+    wood_leaf[point_idx] = code
     slice_id = np.zeros(n_input, np.int32)
     for sid, members in zip(sections["section_id"].to_numpy() if len(sections) else [], slice_members):
-        slice_id[kept_idx[members]] = sid
+        slice_id[point_idx[members]] = sid
 
     rejected = pd.DataFrame(
         [{"kind": "stem_candidate", **r} for r in det.rejected] + [{"kind": "short", **r} for r in short]
@@ -597,23 +608,6 @@ def measure_plot(
         for c in ("z_min", "z_max"):
             if c in rejected:
                 rejected[c] += offset[2]
-    if (dropped_tree > 0).any():
-        on = dropped_tree > 0
-        dh = dropped_xyz[on, 2] - g.dtm.height(dropped_xyz[on, 0], dropped_xyz[on, 1])
-        on_tree, on_xy = dropped_tree[on], dropped_xyz[on, :2]
-        # each tree's highest point taken back: the last of its points in height order
-        order = np.lexsort((dh, on_tree))
-        last = order[np.r_[on_tree[order][1:] != on_tree[order][:-1], True]]
-        top = np.full(len(stems) + 1, -np.inf)
-        top[on_tree[last]] = dh[last]
-        top_xy = np.zeros((len(stems) + 1, 2))
-        top_xy[on_tree[last]] = on_xy[last] + offset[:2]
-        taken = np.bincount(on_tree, minlength=len(stems) + 1)
-        for row in tree_rows:
-            if top[row["tree_id"]] > row["height"]:  # a point taken back is its highest
-                row["height"] = float(top[row["tree_id"]])
-                row["x_top"], row["y_top"] = top_xy[row["tree_id"]].tolist()
-            row["n_points"] += int(taken[row["tree_id"]])
     t = time.perf_counter()
     skeletons = _skeletons_and_tree_metrics(tree_rows, sections, branches, step, branch_step is not None)
     timings["skeleton"] = round(time.perf_counter() - t, 3)
@@ -624,7 +618,7 @@ def measure_plot(
                               if c not in ("tree_id", "dbh_completeness", "dbh_gap_filled", "status", "reason")})
         trees = trees.astype({"tree_id": int, "dbh_gap_filled": bool, "dbh_completeness": str, "status": str,
                               "reason": str})
-    preview = _preview(kept_idx, xyz, offset, tree_id)
+    preview = _preview(point_idx, xyz, offset, tree_id)
     return PlotResult(trees, sections, rejected, params, _versions(), timings,
                       {"tree_id": tree_id, "wood_leaf": wood_leaf, "slice_id": slice_id},
                       source, offset, branches, skeletons, preview)
@@ -804,11 +798,12 @@ def _skeletons_and_tree_metrics(rows: list[dict[str, Any]], sections: pd.DataFra
     return skeletons
 
 
-def _preview(kept_idx: npt.NDArray[np.intp], xyz: FloatArray, offset: FloatArray, tree_id: npt.NDArray[np.int32],
+def _preview(point_idx: npt.NDArray[np.intp], xyz: FloatArray, offset: FloatArray, tree_id: npt.NDArray[np.int32],
              max_points: int = 200_000) -> dict[str, npt.NDArray[Any]]:
-    """An even subsample of the points (input coordinates) and their trees, for pictures."""
+    """An even subsample of the points (input coordinates) and their trees
+    (``tree_id`` over the input; ``point_idx``: each point's row of it), for pictures."""
     take = np.linspace(0, len(xyz) - 1, min(max_points, len(xyz))).astype(np.intp) if len(xyz) else np.zeros(0, np.intp)
-    return {"xyz": xyz[take] + offset, "tree_id": tree_id[kept_idx[take]]}
+    return {"xyz": xyz[take] + offset, "tree_id": tree_id[point_idx[take]]}
 
 
 def _reattach(points: FloatArray, xyz: FloatArray, tree_id: npt.NDArray[np.int32], dtm: Any, *,
