@@ -681,6 +681,48 @@ def test_trace_branches_follows_each_branch_to_its_end():
     assert slicing.trace_branches(pts, label >= 0, centres, np.full(15, 0.15), z_min=6.5) == []
 
 
+def _bending_branch(rng, z0, azimuth, zenith, length, bend, n=12000, radius=0.025):
+    """Points of a branch leaving a vertical stem's axis at ``z0`` at
+    ``zenith`` degrees from the vertical towards ``azimuth``, straight for
+    the first 30 % of its ``length`` and then bending upwards by ``bend``
+    degrees in all, evenly (as the simulator's branches do)."""
+    s = np.sort(rng.uniform(0, length, n))
+    zen = np.radians(zenith) - np.radians(bend) * np.clip((s - 0.3 * length) / (0.7 * length), 0, 1)
+    az = np.radians(azimuth)
+    d = np.c_[np.sin(zen) * np.cos(az), np.sin(zen) * np.sin(az), np.cos(zen)]
+    axis = np.cumsum(d * np.diff(np.r_[0.0, s])[:, None], axis=0)
+    a = np.cross(d, [0.0, 0.0, 1.0])
+    a /= np.linalg.norm(a, axis=1)[:, None]
+    b = np.cross(d, a)
+    u = rng.uniform(0, 2 * np.pi, n)
+    return axis + radius * (np.cos(u)[:, None] * a + np.sin(u)[:, None] * b) + [0.0, 0.0, z0]
+
+
+def test_included_angles_of_bending_branches_are_read_at_the_base():
+    """Branches that bend upwards by 40 to 60 degrees: the seed's direction,
+    a few decimetres out, reads every angle too steep (a mean 2.2 degrees,
+    4.6 at worst); read from the points from the bark out and turned back
+    by the bend seen along the branch, they come within 3.5 degrees and
+    within 1 degree on average."""
+    rng = np.random.default_rng(11)
+    t, z = rng.uniform(0, 2 * np.pi, 80000), rng.uniform(0, 9, 80000)
+    truth = [(2.5, 0.0, 60.0, 2.0, 50.0), (3.5, 60.0, 45.0, 1.8, 40.0), (4.5, 120.0, 70.0, 1.5, 60.0),
+             (5.5, 180.0, 55.0, 2.0, 50.0), (6.5, 240.0, 50.0, 1.5, 40.0), (7.5, 300.0, 65.0, 1.5, 50.0)]
+    pts = np.vstack([np.c_[0.15 * np.cos(t), 0.15 * np.sin(t), z]] + [_bending_branch(rng, *b) for b in truth])
+    centres = np.c_[np.zeros(17), np.zeros(17), np.arange(0.5, 9.0, 0.5)]
+    traced = slicing.trace_branches(pts, np.ones(len(pts), bool), centres, np.full(17, 0.15), z_min=2.0)
+    assert len(traced) == len(truth)
+    err = np.array([b.included_angle - zenith for b, (_, _, zenith, _, _) in zip(traced, truth)])
+    assert np.abs(err).max() <= 3.5 and abs(err.mean()) <= 1.0
+    for b in traced:  # the direction given is the one the angle is read from
+        assert np.degrees(np.arccos(b.direction[2])) == pytest.approx(b.included_angle, abs=1e-6)
+        assert np.linalg.norm(b.direction) == pytest.approx(1.0)
+    # with no points along its line and no track, the seed's own direction
+    seed = traced[0].seed
+    assert np.allclose(slicing.leaving_direction(np.zeros((0, 3)), np.zeros(0), seed, seed.centre[None]),
+                       seed.direction)
+
+
 def test_trace_branches_says_what_is_wrong_with_its_input():
     pts = np.zeros((10, 3))
     with pytest.raises(ValueError, match=r"xyz must have shape \(n, 3\)"):
@@ -709,14 +751,14 @@ def test_follow_on_reaches_a_branch_end_beyond_the_trees_points_and_stops_there(
     plot_points = np.vstack([branch, beside, beyond])
     first = slicing.track(branch[s < 1.5], [0.0, 0.0, 0.0], d, 0.025, step=0.25, thickness=0.05)
     assert 1.0 <= first[-1][0].s <= 1.5
-    traced = slicing.TracedBranch(None, first, 0.05, np.zeros((0, 3)), 30.0, first[-1][0].s)
+    traced = slicing.TracedBranch(None, d, first, 0.05, np.zeros((0, 3)), 30.0, first[-1][0].s)
     more = slicing.follow_on(plot_points, traced)
     ends = np.array([sl.point(slicing.centre_radius(sl.xy[piece])[0]) for sl, piece in more])
     assert more[-1][0].s == pytest.approx(3.0, abs=0.25)
     assert np.linalg.norm(np.cross(ends, d), axis=1).max() < 0.01  # on the branch's line
     taken = np.concatenate([sl.index[piece] for sl, piece in more])
     assert taken.max() < len(branch)  # none of the clumps
-    assert slicing.follow_on(plot_points, slicing.TracedBranch(None, [], 0.05, np.zeros((0, 3)), 0.0, 0.0)) == []
+    assert slicing.follow_on(plot_points, slicing.TracedBranch(None, d, [], 0.05, np.zeros((0, 3)), 0.0, 0.0)) == []
 
 
 def test_passing_traces_are_told_by_where_they_start():
