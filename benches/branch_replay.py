@@ -115,7 +115,7 @@ def replay(path: Path) -> dict[str, int]:
         tot["n_true"] += len(tb)
         tot["traced"] += len(fb)
         points = [np.unique(np.concatenate([sl.index[piece] for sl, piece in b.slices])) for b in fb]
-        origins = np.array([b.seed.origin for b in fb]).reshape(-1, 3)
+        origins = np.array([b.origin for b in fb]).reshape(-1, 3)
         for i, j in match_branches(tb, t["true_id"], points, origins, t["point_tree"], t["point_branch"]):
             tot["found"] += 1
             tot["length_ok"] += abs(fb[j].length / tb.loc[i, "length"] - 1) <= 0.2

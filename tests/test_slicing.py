@@ -667,7 +667,7 @@ def test_trace_branches_follows_each_branch_to_its_end():
     for b, (z0, az, zen, length) in zip(traced, truth):  # lowest first
         assert b.length == pytest.approx(length, rel=0.05)
         assert b.included_angle == pytest.approx(zen, abs=5.0)
-        assert b.seed.origin[2] == pytest.approx(z0, abs=0.1)
+        assert b.origin[2] == pytest.approx(z0, abs=0.1)
         assert b.axis.shape == (len(b.slices), 3) and b.thickness == 0.05
         # every slice's piece is this branch's points, none of the stem's or another's
         own = np.concatenate([sl.index[piece] for sl, piece in b.slices])
@@ -714,9 +714,14 @@ def test_included_angles_of_bending_branches_are_read_at_the_base():
     assert len(traced) == len(truth)
     err = np.array([b.included_angle - zenith for b, (_, _, zenith, _, _) in zip(traced, truth)])
     assert np.abs(err).max() <= 3.5 and abs(err.mean()) <= 1.0
-    for b in traced:  # the direction given is the one the angle is read from
+    for b, (z0, _, _, length, _) in zip(traced, truth):
+        # the direction given is the one the angle is read from, and the
+        # origin and the length are along it
         assert np.degrees(np.arccos(b.direction[2])) == pytest.approx(b.included_angle, abs=1e-6)
         assert np.linalg.norm(b.direction) == pytest.approx(1.0)
+        assert np.linalg.norm(np.cross(b.seed.centre - b.origin, b.direction)) < 1e-9
+        assert b.origin[2] == pytest.approx(z0, abs=0.1) and np.hypot(*b.origin[:2]) < 0.02
+        assert b.length == pytest.approx(length, rel=0.1)
     # with no points along its line and no track, the seed's own direction
     seed = traced[0].seed
     assert np.allclose(slicing.leaving_direction(np.zeros((0, 3)), np.zeros(0), seed, seed.centre[None]),
@@ -751,14 +756,15 @@ def test_follow_on_reaches_a_branch_end_beyond_the_trees_points_and_stops_there(
     plot_points = np.vstack([branch, beside, beyond])
     first = slicing.track(branch[s < 1.5], [0.0, 0.0, 0.0], d, 0.025, step=0.25, thickness=0.05)
     assert 1.0 <= first[-1][0].s <= 1.5
-    traced = slicing.TracedBranch(None, d, first, 0.05, np.zeros((0, 3)), 30.0, first[-1][0].s)
+    traced = slicing.TracedBranch(None, d, np.zeros(3), first, 0.05, np.zeros((0, 3)), 30.0, first[-1][0].s)
     more = slicing.follow_on(plot_points, traced)
     ends = np.array([sl.point(slicing.centre_radius(sl.xy[piece])[0]) for sl, piece in more])
     assert more[-1][0].s == pytest.approx(3.0, abs=0.25)
     assert np.linalg.norm(np.cross(ends, d), axis=1).max() < 0.01  # on the branch's line
     taken = np.concatenate([sl.index[piece] for sl, piece in more])
     assert taken.max() < len(branch)  # none of the clumps
-    assert slicing.follow_on(plot_points, slicing.TracedBranch(None, d, [], 0.05, np.zeros((0, 3)), 0.0, 0.0)) == []
+    nothing = slicing.TracedBranch(None, d, np.zeros(3), [], 0.05, np.zeros((0, 3)), 0.0, 0.0)
+    assert slicing.follow_on(plot_points, nothing) == []
 
 
 def test_passing_traces_are_told_by_where_they_start():

@@ -863,7 +863,7 @@ def _trace_branches(p: FloatArray, kd: cKDTree, wood: npt.NDArray[np.intp], stem
                                                    thickness=thickness, kd=kd, seed=seed), start=1):
         for tsl, piece in b.slices:
             add(tsl, everything, piece, float(tsl.centre[2] - base_z), b.thickness, branch_id=bid)
-        branches.append({"tree_id": tree_id, "branch_id": bid, "origin": b.seed.origin, "direction": b.direction,
+        branches.append({"tree_id": tree_id, "branch_id": bid, "origin": b.origin, "direction": b.direction,
                          "included_angle": b.included_angle, "length": b.length, "n_sections": len(b.slices),
                          "traced": b})
 

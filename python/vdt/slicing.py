@@ -776,6 +776,24 @@ def _beyond_bark(p: FloatArray, centres: FloatArray, radii: FloatArray) -> Float
                      p[:, 1] - np.interp(z, centres[:, 2], centres[:, 1])) - np.interp(z, centres[:, 2], radii))
 
 
+def _back_to_stem(centre: FloatArray, d: FloatArray, centres: FloatArray) -> tuple[FloatArray, float]:
+    """Where a branch through ``centre`` ``(3,)`` in direction ``d`` (unit,
+    away from the stem) left the stem: back along its line to where it
+    passes closest to the stem axis (through ``centres`` ``(m, 3)``, sorted
+    by height), the axis there taken along the stem, which may lean. A line
+    near the stem's own direction crosses it anywhere, so none is taken as
+    steeper than :data:`MIN_SEED_ANGLE`. Returns that point and its
+    distance back along the line (m)."""
+    sx, sy = np.interp(centre[2], centres[:, 2], centres[:, 0]), np.interp(centre[2], centres[:, 2], centres[:, 1])
+    w0 = centre - np.array([sx, sy, centre[2]])
+    t = _stem_direction(centres, float(centre[2]))
+    cos = float(d @ t)
+    sin = float(np.sqrt(max(1.0 - cos * cos, 1e-12)))
+    s0 = (float(d @ w0) - cos * float(t @ w0)) / (sin * sin)
+    s0 = float(np.clip(s0, 0.0, float(np.hypot(w0[0], w0[1])) / max(sin, np.sin(np.radians(MIN_SEED_ANGLE)))))
+    return centre - s0 * d, s0
+
+
 def _stem_direction(centres: FloatArray, z: float) -> FloatArray:
     """The stem's direction (unit, upwards) at height ``z`` (m): the principal
     axis of its centres ``(m, 3)`` within 0.75 m, or of the nearest two
@@ -949,18 +967,7 @@ def branch_seeds(
         outward = np.array([centre[0] - sx, centre[1] - sy, 0.0])
         if float(d @ outward) < 0:
             d = -d
-        dist = float(np.hypot(*outward[:2]))
-        # back along the branch's line to where it passes closest to the stem
-        # axis, the line there along the stem (which may lean): where it left.
-        # A line near the stem's own direction crosses it anywhere, so none is
-        # taken as steeper than MIN_SEED_ANGLE
-        t = _stem_direction(c, float(centre[2]))
-        w0 = centre - np.array([sx, sy, centre[2]])
-        cos = float(d @ t)
-        sin = float(np.sqrt(max(1.0 - cos * cos, 1e-12)))
-        s0 = (float(d @ w0) - cos * float(t @ w0)) / (sin * sin)
-        s0 = float(np.clip(s0, 0.0, dist / max(sin, np.sin(np.radians(MIN_SEED_ANGLE)))))
-        origin = centre - s0 * d
+        origin, s0 = _back_to_stem(centre, d, c)
         miss = float(np.hypot(origin[0] - np.interp(origin[2], c[:, 2], c[:, 0]),
                               origin[1] - np.interp(origin[2], c[:, 2], c[:, 1])))
         if miss > np.interp(origin[2], c[:, 2], r) + max_offset or np.degrees(np.arccos(np.clip(d[2], -1, 1))) > max_zenith:
@@ -995,8 +1002,10 @@ class TracedBranch:
 
     Attributes:
         seed: Where it leaves the stem.
-        direction: Its unit direction ``(3,)`` there, from its points from
-            the bark out (:func:`leaving_direction`).
+        direction: Its unit direction ``(3,)`` where it leaves the stem,
+            from its points from the bark out (:func:`leaving_direction`).
+        origin: Where that line meets the stem axis ``(3,)`` (m): the seed's
+            origin, found again along the truer line.
         slices: ``(slice, piece)`` pairs from the base outwards, as :func:`track`
             gives them: ``slice.index[piece]`` are the branch's points in
             that slice (rows of the points given), ``slice.xy[piece]`` their
@@ -1004,11 +1013,12 @@ class TracedBranch:
         thickness: The slices' thickness (m).
         axis: The pieces' centres ``(k, 3)`` (m), base first.
         included_angle: Angle (degrees) between the stem and the branch where it leaves.
-        length: Along its axis from the stem axis to its end (m).
+        length: Along its axis from ``origin`` to its end (m).
     """
 
     seed: BranchSeed
     direction: FloatArray
+    origin: FloatArray
     slices: list[tuple[Slice, npt.NDArray[np.intp]]] = field(repr=False)
     thickness: float
     axis: FloatArray = field(repr=False)
@@ -1235,10 +1245,13 @@ def trace_branches(
         t = _stem_direction(centres, float(found.origin[2]))
         leaving = leaving_direction(pw, beyond, found, axis)
         angle = float(np.degrees(np.arccos(np.clip(abs(float(t @ leaving)), -1.0, 1.0))))
+        # and it left the stem where that line meets the stem's axis: the
+        # slices' arc lengths run from the seed's origin, the length from this
+        origin, s0 = _back_to_stem(found.centre, leaving, centres)
         ends = axis[-3:]
         ahead = extent_along(kd, ends[-1], ends[-1] - ends[0]) if np.linalg.norm(ends[-1] - ends[0]) > 0 else 0.0
-        length = float(tracked[-1][0].s + max(ahead, 0.5 * th))
-        out.append(TracedBranch(found, leaving, tracked, th, axis, angle, length))
+        length = float(tracked[-1][0].s - found.s0 + s0 + max(ahead, 0.5 * th))
+        out.append(TracedBranch(found, leaving, origin, tracked, th, axis, angle, length))
     return out
 
 
@@ -1267,7 +1280,7 @@ def follow_on(xyz: npt.ArrayLike, branch: TracedBranch, *, step: float = 0.25,
         >>> a, s = rng.uniform(0, 2 * np.pi, 4000), rng.uniform(0, 2, 4000)
         >>> rod = np.c_[s, 0.02 * np.cos(a), 0.02 * np.sin(a)]  # a 2 m branch along x, 4 cm thick
         >>> first = track(rod[rod[:, 0] < 1.0], [0.0, 0, 0], [1.0, 0, 0], 0.02, step=0.25)
-        >>> b = TracedBranch(None, np.array([1.0, 0, 0]), first, 0.05, np.zeros((0, 3)), 90.0, 1.0)
+        >>> b = TracedBranch(None, np.array([1.0, 0, 0]), np.zeros(3), first, 0.05, np.zeros((0, 3)), 90.0, 1.0)
         >>> round(float(follow_on(rod, b)[-1][0].s), 2)  # on to its end at 2 m
         2.0
     """
