@@ -726,6 +726,8 @@ def test_included_angles_of_bending_branches_are_read_at_the_base():
     seed = traced[0].seed
     assert np.allclose(slicing.leaving_direction(np.zeros((0, 3)), np.zeros(0), seed, seed.centre[None]),
                        seed.direction)
+    with pytest.raises(ValueError, match="3 points but 2 distances"):
+        slicing.leaving_direction(np.zeros((3, 3)), np.zeros(2), seed, seed.centre[None])
 
 
 def test_trace_branches_says_what_is_wrong_with_its_input():

@@ -1059,11 +1059,17 @@ def leaving_direction(xyz: npt.ArrayLike, beyond: npt.ArrayLike, seed: BranchSee
         axis: The traced centres ``(k, 3)`` (m), base first.
 
     Returns:
-        A unit vector ``(3,)`` pointing away from the stem; the seed's
-        direction where fewer than ten points lie along its line.
+        A unit vector ``(3,)`` pointing away from the stem. Where fewer than
+        ten points lie along the seed's line, the seed's direction is the
+        one turned back; where fewer than three centres were traced, none is.
+
+    Raises:
+        ValueError: ``beyond`` not one distance per point.
     """
     q = np.asarray(xyz, dtype=float).reshape(-1, 3)
     out = np.asarray(beyond, dtype=float).ravel()
+    if len(out) != len(q):
+        raise ValueError(f"{len(q)} points but {len(out)} distances beyond the bark: give one per point")
     a = np.asarray(axis, dtype=float).reshape(-1, 3)
     d = seed.direction
     rel = q - seed.centre
