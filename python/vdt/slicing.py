@@ -1235,7 +1235,11 @@ def trace_branches(
     out: list[TracedBranch] = []
     earlier: list[tuple[Any, BranchSeed]] = []  # the branches traced so far: axes and seeds
     pw = p[w]
+    # the wood a branch's direction at its base is read from, once per tree
+    # rather than the whole tree's wood once per branch
     beyond = _beyond_bark(pw, centres, r[order])
+    at_base = (beyond >= LEAVING_SPAN[0]) & (beyond <= LEAVING_SPAN[1])
+    base_points, base_beyond = pw[at_base], beyond[at_base]
     for found in branch_seeds(pw, centres, r[order], z_min=z_min, seed=seed):
         tracked, th = _track_branch(kd, found, step, thickness)
         if len(tracked) < 3:
@@ -1249,7 +1253,7 @@ def trace_branches(
         # (the chord to pieces further out bends, with the branch and the
         # leaves round it)
         t = _stem_direction(centres, float(found.origin[2]))
-        leaving = leaving_direction(pw, beyond, found, axis)
+        leaving = leaving_direction(base_points, base_beyond, found, axis)
         angle = float(np.degrees(np.arccos(np.clip(abs(float(t @ leaving)), -1.0, 1.0))))
         # and it left the stem where that line meets the stem's axis: the
         # slices' arc lengths run from the seed's origin, the length from this
