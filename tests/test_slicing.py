@@ -730,6 +730,62 @@ def test_included_angles_of_bending_branches_are_read_at_the_base():
         slicing.leaving_direction(np.zeros((3, 3)), np.zeros(2), seed, seed.centre[None])
 
 
+def _branch_ends(rng, beyond):
+    """A vertical stem 15 cm in radius with four straight 2 m branches
+    (2.5 cm thick at the base, tapering) leaving its axis at 45 degrees, 2.5
+    to 4.3 m up, each with ``beyond(base, d, e1, e2)`` points added: what
+    lies past the branch's end."""
+    t, z = rng.uniform(0, 2 * np.pi, 40000), rng.uniform(0, 6, 40000)
+    pts = [np.c_[0.15 * np.cos(t), 0.15 * np.sin(t), z]]
+    for k, az in enumerate(np.radians([0.0, 90.0, 180.0, 270.0])):
+        d = np.array([np.cos(az), np.sin(az), 1.0]) / np.sqrt(2)
+        e1 = np.cross(d, [0.0, 0.0, 1.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(d, e1)
+        base = np.array([0.0, 0.0, 2.5 + 0.6 * k])
+        a, s = rng.uniform(0, 2 * np.pi, 6000), rng.uniform(0, 2.0, 6000)
+        r = 0.025 * (1 - 0.6 * s / 2.0)
+        pts.append(base + np.outer(s, d) + r[:, None] * (np.cos(a)[:, None] * e1 + np.sin(a)[:, None] * e2))
+        pts.append(beyond(rng, base, d, e1, e2))
+    return np.vstack(pts), np.c_[np.zeros(12), np.zeros(12), np.arange(0.5, 6.1, 0.5)]
+
+
+def test_a_branch_ends_where_its_leaves_do_not_where_the_next_crown_begins():
+    """Leaves round a branch's outer half reach 12 cm past its tip; 25 cm
+    further on along its line the next crown's leaves begin. The branch's
+    thin end is followed through its own leaves, not across that gap (with
+    gaps of 20 cm bridged, most lengths read 3 m instead of 2)."""
+    def leaves(rng, base, d, e1, e2):
+        s = rng.uniform(1.0, 2.0, 1500)
+        own = base + np.outer(s, d) + np.clip(rng.normal(0, 1, (1500, 3)), -2, 2) * 0.06
+        s = rng.uniform(2.12 + 0.25, 3.0, 300)
+        wide = rng.uniform(-0.25, 0.25, (300, 2))
+        return np.vstack([own, base + np.outer(s, d) + wide[:, :1] * e1 + wide[:, 1:] * e2])
+
+    for seed in range(3):
+        pts, centres = _branch_ends(np.random.default_rng(seed), leaves)
+        traced = slicing.trace_branches(pts, np.ones(len(pts), bool), centres, np.full(12, 0.15), z_min=2.0)
+        assert len(traced) == 4
+        for b in traced:
+            assert 2.0 <= b.length <= 2.2  # the tip, and the leaves 12 cm past it at most
+
+
+def test_a_piece_found_only_past_a_gap_does_not_lengthen_a_branch():
+    """Half a metre past each branch's end, after two slabs without it, a
+    twig of another branch runs alongside its line 8 cm off it: a ring the
+    tracker would take as the branch going on (2.6 m instead of 2)."""
+    def twig(rng, base, d, e1, e2):
+        a, s = rng.uniform(0, 2 * np.pi, 300), rng.uniform(-0.1, 0.1, 300)
+        return base + 2.55 * d + 0.08 * e1 + np.outer(s, d) + 0.012 * (np.cos(a)[:, None] * e1 + np.sin(a)[:, None] * e2)
+
+    pts, centres = _branch_ends(np.random.default_rng(0), twig)
+    traced = slicing.trace_branches(pts, np.ones(len(pts), bool), centres, np.full(12, 0.15), z_min=2.0)
+    assert len(traced) == 4
+    for b in traced:
+        assert b.length == pytest.approx(2.0, abs=0.05)
+        assert b.slices[-1][0].s < 2.0
+
+
 def test_trace_branches_says_what_is_wrong_with_its_input():
     pts = np.zeros((10, 3))
     with pytest.raises(ValueError, match=r"xyz must have shape \(n, 3\)"):

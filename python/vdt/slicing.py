@@ -1026,6 +1026,17 @@ class TracedBranch:
     length: float
 
 
+#: Largest gap (m) in the points along a traced branch's line past its last
+#: ring, beyond a probe's radius, that its thin end is followed across
+#: (:func:`extent_along` in :func:`trace_branches`). Past the tip the line
+#: runs out of the branch's leaves, and a wider gap is bridged into the
+#: next branch's or crown's. Replayed on seven simulated plots
+#: (``benches/branch_replay.py``), lengths within 20 % of the truth: 75 /
+#: 78 / 62 % (5 / 10 / 20 years) with 0.2 m, 80 / 79 / 62 % with 0.05 m;
+#: 0.1 m is between, and a wider probe (0.12 m) or a narrower (0.05 to
+#: 0.07 m) gains at one age what it loses at another.
+TIP_GAP = 0.05
+
 #: Points from this far to this far (m) out from the stem's surface tell a
 #: branch's direction where it leaves (:func:`leaving_direction`).
 LEAVING_SPAN = (0.03, 0.5)
@@ -1100,7 +1111,9 @@ def _track_branch(kd: Any, seed: BranchSeed, step: float,
     then also with slabs twice as thick. Over 30 trees per age this finds
     88 / 82 / 48 % of the branches instead of 83 / 78 / 39 % (5 / 10 / 20
     years). More branches have their length within 20 % (about 162 / 182
-    / 109 against 151 / 174 / 93), if a smaller share of those found.
+    / 109 against 151 / 174 / 93), if a smaller share of those found. A
+    last piece found only past a gap (a slab or more without the piece) is
+    dropped: it is seldom the branch.
 
     Returns the ``(slice, piece)`` pairs and the slabs' thickness (m).
     """
@@ -1114,6 +1127,14 @@ def _track_branch(kd: Any, seed: BranchSeed, step: float,
         # are a metre long and more, so three slices at least
         if len(tracked) >= 3:
             break
+    # a last piece found only past a gap is seldom the branch: past its end
+    # the track bridges into leaves, a twig or another branch (on three
+    # simulated plots, 72 of 78 such pieces lay more than 8 cm off the true
+    # branch's axis; dropping them took lengths within 20 % from 75 / 76 /
+    # 62 to 75 / 78 / 62 %, 5 / 10 / 20 years). Only the last: a gap inside
+    # a long branch, where leaves hide it, is bridged to the branch going on
+    if len(tracked) > 3 and tracked[-1][0].s - tracked[-2][0].s > 1.5 * step:
+        tracked = tracked[:-1]
     return tracked, th
 
 
@@ -1180,9 +1201,9 @@ def trace_branches(
     clump or a stub, and is dropped; so is a second trace of a branch
     already traced (its centres lie along that branch's axis). The
     branch's length runs from the stem axis to its last slice and on along
-    its last direction as far as points go (:func:`extent_along`): past the
-    last ring the tracker found, its thin end in the leaves is a line of
-    points rather than a ring.
+    its last direction as far as points go (:func:`extent_along`, across
+    gaps of :data:`TIP_GAP` at most): past the last ring the tracker found,
+    its thin end in the leaves is a line of points rather than a ring.
 
     Args:
         xyz: The tree's points ``(n, 3)`` (m).
@@ -1259,7 +1280,8 @@ def trace_branches(
         # slices' arc lengths run from the seed's origin, the length from this
         origin, s0 = _back_to_stem(found.centre, leaving, centres)
         ends = axis[-3:]
-        ahead = extent_along(kd, ends[-1], ends[-1] - ends[0]) if np.linalg.norm(ends[-1] - ends[0]) > 0 else 0.0
+        ahead = (extent_along(kd, ends[-1], ends[-1] - ends[0], max_gap=TIP_GAP)
+                 if np.linalg.norm(ends[-1] - ends[0]) > 0 else 0.0)
         length = float(tracked[-1][0].s - found.s0 + s0 + max(ahead, 0.5 * th))
         out.append(TracedBranch(found, leaving, origin, tracked, th, axis, angle, length))
     return out
