@@ -410,10 +410,10 @@ def measure_plot(
             are then found where they leave the stem above the crown base
             and followed outwards (:func:`vdt.slicing.branch_seeds`,
             :func:`vdt.slicing.track`); default None, stems only. Over
-            90 simulated rubber trees per age, 93 and 82 % of branches
+            90 simulated rubber trees per age, 93 and 83 % of branches
             are found at 5 and 10 years, their angles within 5 degrees
-            for 94 and 90 to 92 % and their lengths within 20 % for 74
-            and 77 %; at 20 years, where a quarter of the branches are
+            for 94 and 90 % and their lengths within 20 % for 77
+            and 80 %; at 20 years, where a quarter of the branches are
             stubs under 0.8 m, 56 % (``benches/RESULTS.md``). The branches also mend the
             segmentation where crowns interlock: each is followed on
             through the plot's points past where its tree's share of them

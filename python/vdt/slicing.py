@@ -1031,10 +1031,11 @@ class TracedBranch:
 #: (:func:`extent_along` in :func:`trace_branches`). Past the tip the line
 #: runs out of the branch's leaves, and a wider gap is bridged into the
 #: next branch's or crown's. Replayed on seven simulated plots
-#: (``benches/branch_replay.py``), lengths within 20 % of the truth: 75 /
-#: 78 / 62 % (5 / 10 / 20 years) with 0.2 m, 80 / 79 / 62 % with 0.05 m;
-#: 0.1 m is between, and a wider probe (0.12 m) or a narrower (0.05 to
-#: 0.07 m) gains at one age what it loses at another.
+#: (``benches/branch_replay.py``; the last piece past a gap dropped, as
+#: :func:`_track_branch` does), lengths within 20 % of the truth: 75 / 78
+#: / 62 % (5 / 10 / 20 years) with 0.2 m, 80 / 79 / 62 % with 0.05 m; 0.1
+#: m is between, and a probe wider (0.12 m) or narrower (0.05 to 0.07 m)
+#: than 0.1 m gains at one age what it loses at another.
 TIP_GAP = 0.05
 
 #: Points from this far to this far (m) out from the stem's surface tell a
