@@ -733,8 +733,9 @@ def test_included_angles_of_bending_branches_are_read_at_the_base():
 def _branch_ends(rng, beyond):
     """A vertical stem 15 cm in radius with four straight 2 m branches
     (2.5 cm thick at the base, tapering) leaving its axis at 45 degrees, 2.5
-    to 4.3 m up, each with ``beyond(base, d, e1, e2)`` points added: what
-    lies past the branch's end."""
+    to 4.3 m up, each with the points ``beyond(rng, base, d, e1, e2)`` adds
+    past its end (``base`` where it leaves the axis, ``d`` its direction,
+    ``e1, e2`` across it)."""
     t, z = rng.uniform(0, 2 * np.pi, 40000), rng.uniform(0, 6, 40000)
     pts = [np.c_[0.15 * np.cos(t), 0.15 * np.sin(t), z]]
     for k, az in enumerate(np.radians([0.0, 90.0, 180.0, 270.0])):
@@ -758,7 +759,7 @@ def test_a_branch_ends_where_its_leaves_do_not_where_the_next_crown_begins():
     def leaves(rng, base, d, e1, e2):
         s = rng.uniform(1.0, 2.0, 1500)
         own = base + np.outer(s, d) + np.clip(rng.normal(0, 1, (1500, 3)), -2, 2) * 0.06
-        s = rng.uniform(2.12 + 0.25, 3.0, 300)
+        s = rng.uniform(2.0 + 2 * 0.06 + 0.25, 3.0, 300)  # past the leaves' reach and a 25 cm gap
         wide = rng.uniform(-0.25, 0.25, (300, 2))
         return np.vstack([own, base + np.outer(s, d) + wide[:, :1] * e1 + wide[:, 1:] * e2])
 
