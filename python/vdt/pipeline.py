@@ -412,10 +412,10 @@ def measure_plot(
             :func:`vdt.slicing.track`); default None, stems only. Over
             90 simulated rubber trees per age, 93 and 83 % of branches
             are found at 5 and 10 years, their angles within 5 degrees
-            for 94 and 90 % and their lengths within 20 % for 77
-            and 80 %; at 20 years, where a quarter of the branches are
-            stubs under 0.8 m, 56 % (``benches/RESULTS.md``). The branches also mend the
-            segmentation where crowns interlock: each is followed on
+            for 94 and 90 % and their lengths within 20 % for 77 and
+            80 %; at 20 years, where a quarter of the branches are stubs
+            under 0.8 m, 56 % (``benches/RESULTS.md``). The branches also
+            mend the segmentation where crowns interlock: each is followed on
             through the plot's points past where its tree's share of them
             stops (:func:`vdt.slicing.follow_on`,
             :func:`vdt.slicing.tip_points`), and what it reaches is the
