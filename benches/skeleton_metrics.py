@@ -21,6 +21,10 @@ true one) is compared with its truth:
 - stem volume: the skeleton's frusta against the true sections (area x 0.5 m);
 - stem top: how far short of the stem's true end (arc length) its
   measured sections stop, the share within 0.5 m and the median.
+- the same height and widths from each tree's true points (above the
+  crown base measured): what a perfect segmentation would give. Where these
+  are met and the measured ones are not, the points were given to the wrong
+  tree, not measured wrongly.
 
 Ten trees are few: one tree is 10 % of a plot's shares. ``--seeds N``
 measures each age at N plots (its benchmark seed, then seeds 3, 4, ...)
@@ -59,7 +63,7 @@ PLOTS = (("rubber-5y", 0), ("rubber-10y", 1), ("rubber-20y", 2))
 HEAD = ("| plot | trees found | height within 0.2 m (MAE) | N-S width within 0.3 m (MAE) | "
         "E-W width within 0.3 m (MAE) | tilt within 1 deg (MAE) | branches found | length within 20 % | "
         "angle within 5 deg | traced that are true | branch count error | stem volume / truth | "
-        "stem top within 0.5 m (median shortfall) | time (s) |")
+        "stem top within 0.5 m (median shortfall) | the same from the true points: height / N-S / E-W (MAE) | time (s) |")
 
 
 def point_labels(scene: Any, scan: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -120,6 +124,7 @@ def evaluate(preset: str, seed: int, draw: int = 0) -> dict[str, list[float]]:
     compared with its truth: the raw per-tree errors and branch counts, to
     be pooled over plots by :func:`row`."""
     import vdt
+    from vdt.metrics import crown_metrics
     from vdt.synthetic import plot
 
     scene = plot(preset, seed=seed)
@@ -127,12 +132,15 @@ def evaluate(preset: str, seed: int, draw: int = 0) -> dict[str, list[float]]:
     t0 = time.perf_counter()
     res = vdt.measure_plot(scan, progress=False, branch_step=0.25, seed=draw)
     raw: dict[str, list[float]] = {k: [] for k in ("height", "crown_width_ns", "crown_width_ew", "tilt", "volume",
-                                                   "stem_top", "count_error", "length_ok", "angle_ok")}
+                                                   "stem_top", "count_error", "length_ok", "angle_ok",
+                                                   "height_true_points", "crown_width_ns_true_points",
+                                                   "crown_width_ew_true_points")}
     raw.update(time=[time.perf_counter() - t0], n_true_trees=[len(scan.truth.trees)], found=[0], n_true_b=[0],
                n_found_b=[0], n_ours_b=[0])
     truth, sec = scan.truth.trees, scan.truth.sections
     t = res.trees
     point_tree, point_branch = point_labels(scene, scan)
+    xyz = np.asarray(scan.points.xyz)
     slice_id = res.labels["slice_id"]
     by_slice = np.argsort(slice_id, kind="stable")
     bounds = np.searchsorted(slice_id[by_slice], np.arange(int(slice_id.max()) + 2))
@@ -144,6 +152,15 @@ def evaluate(preset: str, seed: int, draw: int = 0) -> dict[str, list[float]]:
         got = t.loc[d.idxmin()]
         for k in ("height", "crown_width_ns", "crown_width_ew", "tilt"):
             raw[k].append(abs(float(got[k]) - float(tr[k])))
+        # the same crown metrics from the tree's true points (above the crown
+        # base measured, heights from its stem base): what a perfect
+        # segmentation would give, so the table tells the segmentation's
+        # share of the error from the measurement's
+        own = xyz[point_tree == tr["tree_id"]]
+        if len(own) >= 4 and np.isfinite(got["crown_base"]):
+            cm = crown_metrics(own, own[:, 2] - float(tr["z"]), float(got["crown_base"]))
+            for k in ("height", "crown_width_ns", "crown_width_ew"):
+                raw[k + "_true_points"].append(abs(cm[k] - float(tr[k])))
         # how far short of the stem's true end (arc length) its sections stop
         raw["stem_top"].append(float(tr["stem_length"]) - float(got["stem_top"]))
         ts = sec[(sec.tree_id == tr["tree_id"]) & (sec.kind == "stem")]
@@ -191,7 +208,9 @@ def row(label: str, raw: dict[str, list[float]]) -> str:
             f"{cell('crown_width_ew', 0.3)} | {cell('tilt', 1.0)} | {n_found_b}/{n_true_b} ({pct(n_found_b, n_true_b)}) | "
             f"{pct(sum(raw['length_ok']), n_found_b)} | {pct(sum(raw['angle_ok']), n_found_b)} | "
             f"{pct(n_found_b, n_ours_b)} | {np.mean(raw['count_error']):.1f} (mean) | "
-            f"{np.median(raw['volume']):.2f} (median) | {top} | {sum(raw['time']):.0f} |")
+            f"{np.median(raw['volume']):.2f} (median) | {top} | {cell('height_true_points', 0.2)} / "
+            f"{cell('crown_width_ns_true_points', 0.3)} / {cell('crown_width_ew_true_points', 0.3)} | "
+            f"{sum(raw['time']):.0f} |")
 
 
 def main() -> None:
@@ -206,7 +225,7 @@ def main() -> None:
         n_draws = int(args[k + 1])
         del args[k:k + 2]
     only = args  # e.g. ``rubber-10y``: just that age
-    rows = [HEAD, "|" + " --- |" * 14]
+    rows = [HEAD, "|" + " --- |" * HEAD.count(" |")]
     print(HEAD, flush=True)
     for preset, seed in [p for p in PLOTS if not only or p[0] in only]:
         seeds = [seed] + list(range(3, 3 + n_seeds - 1))
