@@ -859,3 +859,42 @@ def test_tip_points_run_on_along_the_last_direction_half_a_metre_at_most():
     assert slicing.tip_points(pts, axis[:1]).size == 0
     with pytest.raises(ValueError, match="radius"):
         slicing.tip_points(pts, axis, radius=0.0)
+
+
+def _thick_curved_branch(rng, radius=0.08, length=3.0, bend=8.0):
+    """A vertical stem 20 cm in radius and one branch ``radius`` thick,
+    ``length`` long from the stem's axis (3 m up), leaving at 45 degrees and
+    bending upwards on a circle of ``bend`` metres, scanned on its upper
+    side only: its ring is a half circle. Returns the points and the stem's
+    axis points."""
+    t, z = rng.uniform(0, 2 * np.pi, 60000), rng.uniform(0, 7, 60000)
+    stem = np.c_[0.2 * np.cos(t), 0.2 * np.sin(t), z]
+    s = rng.uniform(0, length, 40000)
+    heading = np.radians(45.0) + s / bend
+    axis = np.c_[bend * (np.sin(heading) - np.sin(np.radians(45.0))), np.zeros(len(s)),
+                 3.0 - bend * (np.cos(heading) - np.cos(np.radians(45.0)))]
+    e1 = np.c_[np.sin(heading), np.zeros(len(s)), -np.cos(heading)]  # across the branch, in its plane
+    a = rng.uniform(-np.pi / 2, np.pi / 2, len(s))
+    ring = radius * (np.cos(a)[:, None] * e1 + np.sin(a)[:, None] * [0.0, 1.0, 0.0])
+    branch = axis + ring + rng.normal(0, 0.002, (len(s), 3))
+    return np.vstack([stem, branch]), np.c_[np.zeros(13), np.zeros(13), np.arange(0.5, 7.0, 0.5)]
+
+
+def test_a_thick_branch_is_sliced_to_its_end_though_its_seed_reads_thin():
+    """The seed's radius comes from a strip of the ring along its line and
+    reads a third of this 8 cm branch's; the ring in a slab across the seed
+    reads it whole. Tracked with caps from the seed's radius alone, the
+    slices stopped 1.5 to 1.9 m along the 3 m branch; carried on with the
+    cap from the ring, they reach its end."""
+    from scipy.spatial import cKDTree
+
+    for seed in range(4):
+        pts, centres = _thick_curved_branch(np.random.default_rng(seed))
+        kd = cKDTree(pts)
+        traced = slicing.trace_branches(pts, np.ones(len(pts), bool), centres, np.full(13, 0.2), z_min=2.0, kd=kd)
+        assert len(traced) == 1
+        b = traced[0]
+        assert b.seed.radius < 0.04
+        assert abs(slicing._ring_radius(kd, b.seed, 0.05) - 0.08) < 0.01
+        assert b.slices[-1][0].s > 2.75  # the last slice within 25 cm of the tip
+        assert abs(b.length - 3.0) < 0.2

@@ -1097,6 +1097,45 @@ def leaving_direction(xyz: npt.ArrayLike, beyond: npt.ArrayLike, seed: BranchSee
     return d / np.linalg.norm(d)
 
 
+def _ring_radius(kd: Any, seed: BranchSeed, thickness: float, reach: float = 0.15) -> float:
+    """The radius (m) of a branch's ring in a slab ``thickness`` thick
+    across its seed's centre, from all the points of ``kd`` within
+    ``reach`` of the seed's line (:func:`stem_component`,
+    :func:`centre_radius`); NaN where the slab holds no piece.
+
+    The seed's own radius is read from the points within
+    ``line_tolerance`` of its line, a strip of the ring, and a thick branch
+    reads thin by it: on three simulated 20-year plots 0.39 of the true
+    radius for branches over 4.5 cm (0.5 to 0.7 for thinner ones), where
+    this reads 0.92 to 0.97.
+    """
+    t = seed.direction
+    u, v = _frame(t)
+    idx = np.asarray(kd.query_ball_point(seed.centre, np.hypot(reach, thickness / 2)), dtype=np.intp)
+    d = kd.data[idx] - seed.centre if len(idx) else np.zeros((0, 3))
+    along = d @ t
+    sel = (np.abs(along) <= thickness / 2) & (np.linalg.norm(d - np.outer(along, t), axis=1) <= reach)
+    xy = np.c_[d[sel] @ u, d[sel] @ v]
+    piece = stem_component(xy, components(xy), seed.radius) if len(xy) else None
+    return float(centre_radius(xy[piece])[1]) if piece is not None else float("nan")
+
+
+def _without_last_past_gap(tracked: list[tuple[Slice, npt.NDArray[np.intp]]],
+                           step: float) -> list[tuple[Slice, npt.NDArray[np.intp]]]:
+    """A branch track less its last piece where that was found only past a
+    gap (a slab or more without the piece), keeping three at least.
+
+    Past a branch's end the track bridges into leaves, a twig or another
+    branch: on three simulated plots, 72 of 78 such pieces lay more than
+    8 cm off the true branch's axis, and dropping them took lengths within
+    20 % from 75 / 76 / 62 to 75 / 78 / 62 % (5 / 10 / 20 years). Only the
+    last: a gap inside a long branch, where leaves hide it, is bridged to
+    the branch going on."""
+    if len(tracked) > 3 and tracked[-1][0].s - tracked[-2][0].s > 1.5 * step:
+        return tracked[:-1]
+    return tracked
+
+
 def _track_branch(kd: Any, seed: BranchSeed, step: float,
                   thickness: float) -> tuple[list[tuple[Slice, npt.NDArray[np.intp]]], float]:
     """One branch followed outwards from its seed (:func:`track`), tried
@@ -1113,29 +1152,41 @@ def _track_branch(kd: Any, seed: BranchSeed, step: float,
     88 / 82 / 48 % of the branches instead of 83 / 78 / 39 % (5 / 10 / 20
     years). More branches have their length within 20 % (about 162 / 182
     / 109 against 151 / 174 / 93), if a smaller share of those found. A
-    last piece found only past a gap (a slab or more without the piece) is
-    dropped: it is seldom the branch.
+    last piece found only past a gap is dropped
+    (:func:`_without_last_past_gap`).
+
+    A thick branch reads thinner still (:func:`_ring_radius`), and where
+    its ring is wider than even the lenient cap, the track stopped at the
+    cap, not at the branch's end: it is carried on from its last piece
+    with the cap at ``1.2 x`` the ring's radius + 2 cm. Carried on, not
+    tracked again: near the base the capped pieces keep the centres on the
+    branch's line, and the included angle is read from the first three
+    (a track tried again with the wide cap put the 20-year angles within
+    5 degrees for 65 instead of 72 % of the branches found).
 
     Returns the ``(slice, piece)`` pairs and the slabs' thickness (m).
     """
     start = seed.centre - step * seed.direction  # the first cut goes through the seed itself: the base
     tracked: list[tuple[Slice, npt.NDArray[np.intp]]] = []
-    for cap, th in ((1.5 * seed.radius + 0.01, thickness), (2.0 * seed.radius + 0.02, thickness),
-                    (2.0 * seed.radius + 0.02, 2.0 * thickness)):
+    lenient = 2.0 * seed.radius + 0.02
+    for cap, th in ((1.5 * seed.radius + 0.01, thickness), (lenient, thickness), (lenient, 2.0 * thickness)):
         tracked = track(kd, start, seed.direction, seed.radius, step=step, thickness=th, s0=seed.s0 - step,
                         max_growth=3.0, max_misses=3, max_radius=cap)
         # a twig, a leaf cluster or a stub is not a first-order branch: those
         # are a metre long and more, so three slices at least
         if len(tracked) >= 3:
             break
-    # a last piece found only past a gap is seldom the branch: past its end
-    # the track bridges into leaves, a twig or another branch (on three
-    # simulated plots, 72 of 78 such pieces lay more than 8 cm off the true
-    # branch's axis; dropping them took lengths within 20 % from 75 / 76 /
-    # 62 to 75 / 78 / 62 %, 5 / 10 / 20 years). Only the last: a gap inside
-    # a long branch, where leaves hide it, is bridged to the branch going on
-    if len(tracked) > 3 and tracked[-1][0].s - tracked[-2][0].s > 1.5 * step:
-        tracked = tracked[:-1]
+    tracked = _without_last_past_gap(tracked, step)
+    if len(tracked) < 3:
+        return tracked, th
+    ring = _ring_radius(kd, seed, thickness)
+    if ring > lenient:
+        sl, piece = tracked[-1]
+        centre, r = centre_radius(sl.xy[piece])
+        more = track(kd, sl.point(centre), sl.tangent, max(r, 0.005), step=step, thickness=th, s0=sl.s,
+                     max_growth=3.0, max_misses=3, max_radius=1.2 * ring + 0.02)
+        if more:
+            tracked = _without_last_past_gap(tracked + more, step)
     return tracked, th
 
 
