@@ -818,7 +818,8 @@ class BranchSeed:
         direction: Unit direction ``(3,)`` of the branch there, pointing away from the stem.
         origin: Where that line meets the stem axis ``(3,)`` (m).
         s0: Arc length (m) from ``origin`` to ``centre`` along the branch.
-        radius: A first guess of the branch's radius (m).
+        radius: A first guess of the branch's radius (m), from the points
+        along its line: thin for a thick branch (see :func:`_track_branch`).
         n_points: Points of the seed cluster.
     """
 
@@ -1105,9 +1106,9 @@ def _ring_radius(kd: Any, seed: BranchSeed, thickness: float, reach: float = 0.1
 
     The seed's own radius is read from the points within
     ``line_tolerance`` of its line, a strip of the ring, and a thick branch
-    reads thin by it: on three simulated 20-year plots 0.39 of the true
-    radius for branches over 4.5 cm (0.5 to 0.7 for thinner ones), where
-    this reads 0.92 to 0.97.
+    reads thin by it: on three simulated 20-year plots, a median 0.39 of
+    the true radius for branches over 4.5 cm and 0.6 to 0.7 for those of 2
+    to 4.5 cm, where this reads 0.9 to 1.1.
     """
     t = seed.direction
     u, v = _frame(t)
