@@ -1098,11 +1098,11 @@ def leaving_direction(xyz: npt.ArrayLike, beyond: npt.ArrayLike, seed: BranchSee
     return d / np.linalg.norm(d)
 
 
-def _ring_radius(kd: Any, seed: BranchSeed, thickness: float, reach: float = 0.15) -> float:
+def _ring_radius(kd: Any, seed: BranchSeed, thickness: float) -> float:
     """The radius (m) of a branch's ring in a slab ``thickness`` thick
-    across its seed's centre, from all the points of ``kd`` within
-    ``reach`` of the seed's line (:func:`stem_component`,
-    :func:`centre_radius`); NaN where the slab holds no piece.
+    across its seed's centre: the piece :func:`track` would take there
+    with no cap (:func:`_piece_at`), from all the points of ``kd``; NaN
+    where the slab holds none.
 
     The seed's own radius is read from the points within
     ``line_tolerance`` of its line, a strip of the ring, and a thick branch
@@ -1110,15 +1110,9 @@ def _ring_radius(kd: Any, seed: BranchSeed, thickness: float, reach: float = 0.1
     the true radius for branches over 4.5 cm and 0.6 to 0.7 for those of 2
     to 4.5 cm, where this reads 0.9 to 1.1.
     """
-    t = seed.direction
-    u, v = _frame(t)
-    idx = np.asarray(kd.query_ball_point(seed.centre, np.hypot(reach, thickness / 2)), dtype=np.intp)
-    d = kd.data[idx] - seed.centre if len(idx) else np.zeros((0, 3))
-    along = d @ t
-    sel = (np.abs(along) <= thickness / 2) & (np.linalg.norm(d - np.outer(along, t), axis=1) <= reach)
-    xy = np.c_[d[sel] @ u, d[sel] @ v]
-    piece = stem_component(xy, components(xy), seed.radius) if len(xy) else None
-    return float(centre_radius(xy[piece])[1]) if piece is not None else float("nan")
+    u, v = _frame(seed.direction)
+    found = _piece_at(kd, seed.centre, seed.direction, u, v, seed.radius, thickness, np.inf, 0.0)
+    return found[4] if found is not None else float("nan")
 
 
 def _without_last_past_gap(tracked: list[tuple[Slice, npt.NDArray[np.intp]]],
