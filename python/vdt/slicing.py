@@ -819,7 +819,7 @@ class BranchSeed:
         origin: Where that line meets the stem axis ``(3,)`` (m).
         s0: Arc length (m) from ``origin`` to ``centre`` along the branch.
         radius: A first guess of the branch's radius (m), from the points
-        along its line: thin for a thick branch (see :func:`_track_branch`).
+            along its line: thin for a thick branch (see :func:`_track_branch`).
         n_points: Points of the seed cluster.
     """
 
@@ -1115,6 +1115,16 @@ def _ring_radius(kd: Any, seed: BranchSeed, thickness: float) -> float:
     return found[4] if found is not None else float("nan")
 
 
+def _last_ring(tracked: list[tuple[Slice, npt.NDArray[np.intp]]]) -> tuple[FloatArray, FloatArray, float, float]:
+    """Where a track goes on from: its last piece's centre ``(3,)`` (m),
+    the slice's direction, the piece's radius (m, 5 mm at least) and the
+    slice's arc length (m), for :func:`track`'s ``start``, ``direction``,
+    ``radius`` and ``s0``."""
+    sl, piece = tracked[-1]
+    centre, radius = centre_radius(sl.xy[piece])
+    return sl.point(centre), sl.tangent, max(radius, 0.005), sl.s
+
+
 def _without_last_past_gap(tracked: list[tuple[Slice, npt.NDArray[np.intp]]],
                            step: float) -> list[tuple[Slice, npt.NDArray[np.intp]]]:
     """A branch track less its last piece where that was found only past a
@@ -1176,10 +1186,9 @@ def _track_branch(kd: Any, seed: BranchSeed, step: float,
         return tracked, th
     ring = _ring_radius(kd, seed, thickness)
     if ring > lenient:
-        sl, piece = tracked[-1]
-        centre, r = centre_radius(sl.xy[piece])
-        more = track(kd, sl.point(centre), sl.tangent, max(r, 0.005), step=step, thickness=th, s0=sl.s,
-                     max_growth=3.0, max_misses=3, max_radius=1.2 * ring + 0.02)
+        centre, t, r, s_end = _last_ring(tracked)
+        more = track(kd, centre, t, r, step=step, thickness=th, s0=s_end, max_growth=3.0, max_misses=3,
+                     max_radius=1.2 * ring + 0.02)
         if more:
             tracked = _without_last_past_gap(tracked + more, step)
     return tracked, th
@@ -1365,10 +1374,8 @@ def follow_on(xyz: npt.ArrayLike, branch: TracedBranch, *, step: float = 0.25,
     """
     if not branch.slices:
         return []
-    sl, piece = branch.slices[-1]
-    centre, radius = centre_radius(sl.xy[piece])
-    radius = max(radius, 0.005)
-    return track(xyz, sl.point(centre), sl.tangent, radius, step=step, thickness=thickness, s0=sl.s,
+    centre, t, radius, s_end = _last_ring(branch.slices)
+    return track(xyz, centre, t, radius, step=step, thickness=thickness, s0=s_end,
                  max_misses=0, max_growth=3.0, max_radius=1.5 * radius + 0.01)
 
 
