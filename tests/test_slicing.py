@@ -882,19 +882,58 @@ def _thick_curved_branch(rng, radius=0.08, length=3.0, bend=8.0):
 
 def test_a_thick_branch_is_sliced_to_its_end_though_its_seed_reads_thin():
     """The seed's radius comes from a strip of the ring along its line and
-    reads a third of this 8 cm branch's; the ring in a slab across the seed
-    reads it whole. Tracked with caps from the seed's radius alone, the
-    slices stopped 1.5 to 1.9 m along the 3 m branch; carried on with the
-    cap from the ring, they reach its end."""
-    from scipy.spatial import cKDTree
-
+    reads a third of this 8 cm branch's; tracked with caps from it, the
+    slices stopped 1.5 to 1.9 m along the 3 m branch, and on three draws
+    of four a second strip gave a second trace. Read from its rings, the
+    seed has the branch's radius, and one trace reaches its end."""
     for seed in range(4):
         pts, centres = _thick_curved_branch(np.random.default_rng(seed))
-        kd = cKDTree(pts)
-        traced = slicing.trace_branches(pts, np.ones(len(pts), bool), centres, np.full(13, 0.2), z_min=2.0, kd=kd)
+        traced = slicing.trace_branches(pts, np.ones(len(pts), bool), centres, np.full(13, 0.2), z_min=2.0)
         assert len(traced) == 1
         b = traced[0]
-        assert b.seed.radius < 0.04
-        assert abs(slicing._ring_radius(kd, b.seed, 0.05) - 0.08) < 0.01
+        assert b.seed.on_axis
+        assert abs(b.seed.radius - 0.08) < 0.01
         assert b.slices[-1][0].s > 2.75  # the last slice within 25 cm of the tip
         assert abs(b.length - 3.0) < 0.2
+
+
+def _straight_branch(rng, radius, elevation):
+    """A vertical stem 20 cm in radius and one straight branch ``radius``
+    thick and 3 m long, leaving its axis 3 m up at ``elevation`` degrees
+    above the horizontal, scanned all round. Returns the points and the
+    stem's axis points."""
+    t, z = rng.uniform(0, 2 * np.pi, 60000), rng.uniform(0, 7, 60000)
+    stem = np.c_[0.2 * np.cos(t), 0.2 * np.sin(t), z]
+    e = np.radians(elevation)
+    d, across = np.array([np.cos(e), 0.0, np.sin(e)]), np.array([np.sin(e), 0.0, -np.cos(e)])
+    s, a = rng.uniform(0, 3.0, 40000), rng.uniform(0, 2 * np.pi, 40000)
+    branch = ([0.0, 0.0, 3.0] + np.outer(s, d) + radius * (np.outer(np.cos(a), across) + np.outer(np.sin(a), [0, 1.0, 0]))
+              + rng.normal(0, 0.002, (len(s), 3)))
+    branch = branch[np.hypot(branch[:, 0], branch[:, 1]) > 0.2]  # inside the stem, unseen
+    return np.vstack([stem, branch]), np.c_[np.zeros(13), np.zeros(13), np.arange(0.5, 7.0, 0.5)]
+
+
+@pytest.mark.parametrize("radius, elevation", [(0.06, 45.0), (0.08, 30.0), (0.08, 60.0)])
+def test_a_thick_branch_leaves_at_its_own_angle(radius, elevation):
+    """A branch thicker than the seeds' 5 cm line tolerance, scanned all
+    round: its seeds were strips of its surface, tilted off its axis, and
+    it read an included angle 6 to 16 degrees too small with its origin
+    0.2 to 0.45 m off (and a second trace from another strip). Read from
+    its rings, the angle comes within a degree and the origin within 3 cm."""
+    pts, centres = _straight_branch(np.random.default_rng(1), radius, elevation)
+    traced = slicing.trace_branches(pts, np.ones(len(pts), bool), centres, np.full(13, 0.2), z_min=2.0)
+    assert len(traced) == 1
+    b = traced[0]
+    assert b.seed.on_axis and abs(b.seed.radius - radius) < 0.01
+    assert abs(b.included_angle - (90.0 - elevation)) < 1.0
+    assert np.linalg.norm(b.origin - [0.0, 0.0, 3.0]) < 0.03
+    assert abs(b.length - 3.0) < 0.2
+
+
+def test_a_thin_branch_keeps_its_seed():
+    """A branch within the line tolerance is its seed's line: its seed is
+    not read again from rings."""
+    pts, centres = _straight_branch(np.random.default_rng(2), 0.02, 45.0)
+    traced = slicing.trace_branches(pts, np.ones(len(pts), bool), centres, np.full(13, 0.2), z_min=2.0)
+    assert len(traced) == 1 and not traced[0].seed.on_axis
+    assert abs(traced[0].included_angle - 45.0) < 1.5

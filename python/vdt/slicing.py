@@ -17,7 +17,7 @@ crowns interlock. All lengths are metres.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -819,8 +819,11 @@ class BranchSeed:
         origin: Where that line meets the stem axis ``(3,)`` (m).
         s0: Arc length (m) from ``origin`` to ``centre`` along the branch.
         radius: A first guess of the branch's radius (m), from the points
-            along its line: thin for a thick branch (see :func:`_track_branch`).
+            along its line: thin for a thick branch (see :func:`_on_its_rings`).
         n_points: Points of the seed cluster.
+        on_axis: True where ``centre``, ``direction`` and ``radius`` were
+            read from the branch's rings rather than from its points along
+            a line: a thick branch (:func:`_on_its_rings`).
     """
 
     centre: FloatArray
@@ -829,6 +832,7 @@ class BranchSeed:
     s0: float
     radius: float
     n_points: int
+    on_axis: bool = False
 
 
 def branch_seeds(
@@ -1071,6 +1075,12 @@ def leaving_direction(xyz: npt.ArrayLike, beyond: npt.ArrayLike, seed: BranchSee
         seed: Where the branch leaves, from :func:`branch_seeds`.
         axis: The traced centres ``(k, 3)`` (m), base first.
 
+    A seed read from a thick branch's rings (``seed.on_axis``) already has
+    the branch's own direction, and that is returned as it is: its axis
+    is not the principal axis of a strip of the branch, which the turn
+    back was tuned on (turned back, those branches' angles on the 20-year
+    plots came within 5 degrees for 79 instead of 86 %).
+
     Returns:
         A unit vector ``(3,)`` pointing away from the stem. Where fewer than
         ten points lie along the seed's line, the seed's direction is the
@@ -1085,6 +1095,8 @@ def leaving_direction(xyz: npt.ArrayLike, beyond: npt.ArrayLike, seed: BranchSee
         raise ValueError(f"{len(q)} points but {len(out)} distances beyond the bark: give one per point")
     a = np.asarray(axis, dtype=float).reshape(-1, 3)
     d = seed.direction
+    if seed.on_axis:
+        return d / np.linalg.norm(d)
     rel = q - seed.centre
     along = rel @ d
     near = ((np.linalg.norm(rel - np.outer(along, d), axis=1) < 2.0 * seed.radius + 0.02) & (np.abs(along) < 0.6)
@@ -1098,21 +1110,73 @@ def leaving_direction(xyz: npt.ArrayLike, beyond: npt.ArrayLike, seed: BranchSee
     return d / np.linalg.norm(d)
 
 
-def _ring_radius(kd: Any, seed: BranchSeed, thickness: float) -> float:
-    """The radius (m) of a branch's ring in a slab ``thickness`` thick
-    across its seed's centre: the piece :func:`track` would take there
-    with no cap (:func:`_piece_at`), from all the points of ``kd``; NaN
-    where the slab holds none.
+#: A thick branch's rings are read in slabs at its seed and this far (m)
+#: either side of it along its line (:func:`_on_its_rings`).
+RING_SPACING = 0.1
 
-    The seed's own radius is read from the points within
-    ``line_tolerance`` of its line, a strip of the ring, and a thick branch
-    reads thin by it: on three simulated 20-year plots, a median 0.39 of
-    the true radius for branches over 4.5 cm and 0.6 to 0.7 for those of 2
-    to 4.5 cm, where this reads 0.9 to 1.1.
+
+def _on_its_rings(kd: Any, seed: BranchSeed, thickness: float, centres: FloatArray,
+                  radii: FloatArray) -> BranchSeed:
+    """A thick branch's seed put on its axis, read from its rings.
+
+    :func:`branch_seeds` fits a seed's line to the points within
+    ``line_tolerance`` (5 cm) of it, and on a branch thicker than that
+    those are a strip along its surface. The radius from that strip reads
+    thin (on three simulated 20-year plots a median 0.39 of the true
+    radius for branches over 4.5 cm), and the strip's line runs off the
+    axis: a straight branch 12 to 16 cm thick, scanned all round, read
+    included angles 6 to 16 degrees too small, its origin 0.2 to 0.45 m
+    off, and another strip gave a second trace. The branch's rings are
+    whole, though. Here the piece :func:`track` would take (its own
+    :func:`_piece_at`, with no cap) is cut in slabs ``thickness`` thick
+    across the seed's line at its centre and :data:`RING_SPACING` either
+    side; the pieces' centres lie on the axis (a circle's centre, however
+    much of the ring was scanned), the line through the outer two is the
+    direction, and the slabs are cut again across that.
+
+    The seed is moved only where the rings are wider than the first cap of
+    :func:`_track_branch` (1.5 x its radius + 1 cm), which they would
+    otherwise be cut down to, and not onto the stem: not where the rings
+    are wider than 0.75 of the stem's radius there, nor where the line
+    runs within :data:`MIN_SEED_ANGLE` of the stem, nor where its centre
+    lies nearer the stem's surface than its radius (without these, 13 of
+    the 20-year traces ran up the stem). Replayed on three plots per age
+    (``benches/branch_replay.py``), against the seeds as they were, with
+    thick branches carried on past their cap: 20-year angles within 5
+    degrees 72 -> 74 % (for branches over 4.5 cm, 78 -> 86 %), found 217
+    -> 222 of 377, traced that are true 73 -> 76 %, lengths within 20 %
+    64 % both; at 10 years 174 -> 173 found, the rest within a branch; at
+    5 years, where no ring is that wide, the same.
+
+    Returns:
+        A new seed with ``on_axis=True``, or ``seed`` itself.
     """
-    u, v = _frame(seed.direction)
-    found = _piece_at(kd, seed.centre, seed.direction, u, v, seed.radius, thickness, np.inf, 0.0)
-    return found[4] if found is not None else float("nan")
+    c, d = seed.centre, seed.direction
+    ring = 0.0
+    for _ in range(2):
+        u, v = _frame(d)
+        got, widths = [], []
+        for off in (-RING_SPACING, 0.0, RING_SPACING):
+            at = c + off * d
+            found = _piece_at(kd, at, d, u, v, seed.radius, thickness, np.inf, 0.0)
+            if found is not None:
+                _, _, _, centre2, r, shift = found
+                got.append(at + centre2[0] * u + centre2[1] * v + shift * d)
+                widths.append(r)
+        if len(got) < 2 or not np.linalg.norm(got[-1] - got[0]) > 0:
+            return seed
+        line = (got[-1] - got[0]) / np.linalg.norm(got[-1] - got[0])
+        d = line if float(line @ d) >= 0 else -line
+        c, ring = np.mean(got, axis=0), float(np.median(widths))
+    if not ring > _first_cap(seed.radius):
+        return seed
+    stem = _stem_direction(centres, float(c[2]))
+    off_stem = float(np.degrees(np.arccos(min(abs(float(stem @ d)), 1.0))))
+    if (ring > 0.75 * float(np.interp(c[2], centres[:, 2], radii)) or off_stem < MIN_SEED_ANGLE
+            or float(_beyond_bark(c[None, :], centres, radii)[0]) < ring):
+        return seed
+    origin, s0 = _back_to_stem(c, d, centres)
+    return replace(seed, centre=c, direction=d, origin=origin, s0=float(s0), radius=ring, on_axis=True)
 
 
 def _last_ring(tracked: list[tuple[Slice, npt.NDArray[np.intp]]]) -> tuple[FloatArray, FloatArray, float, float]:
@@ -1141,6 +1205,12 @@ def _without_last_past_gap(tracked: list[tuple[Slice, npt.NDArray[np.intp]]],
     return tracked
 
 
+def _first_cap(radius: float) -> float:
+    """The widest piece (m) the first try of :func:`_track_branch` takes on
+    a branch whose seed reads ``radius`` (m)."""
+    return 1.5 * radius + 0.01
+
+
 def _track_branch(kd: Any, seed: BranchSeed, step: float,
                   thickness: float) -> tuple[list[tuple[Slice, npt.NDArray[np.intp]]], float]:
     """One branch followed outwards from its seed (:func:`track`), tried
@@ -1160,38 +1230,23 @@ def _track_branch(kd: Any, seed: BranchSeed, step: float,
     last piece found only past a gap is dropped
     (:func:`_without_last_past_gap`).
 
-    A thick branch reads thinner still (:func:`_ring_radius`), and where
-    its ring is wider than even the lenient cap, the track stopped at the
-    cap, not at the branch's end: it is carried on from its last piece
-    with the cap at ``1.2 x`` the ring's radius + 2 cm. Carried on, not
-    tracked again: near the base the capped pieces keep the centres on the
-    branch's line, and the included angle is read from the first three
-    (a track tried again with the wide cap put the 20-year angles within
-    5 degrees for 65 instead of 72 % of the branches found).
+    A thick branch's seed reads thinner still, and the caps would stop its
+    track short of its end: such seeds are read from the branch's rings
+    first (:func:`_on_its_rings`).
 
     Returns the ``(slice, piece)`` pairs and the slabs' thickness (m).
     """
     start = seed.centre - step * seed.direction  # the first cut goes through the seed itself: the base
     tracked: list[tuple[Slice, npt.NDArray[np.intp]]] = []
     lenient = 2.0 * seed.radius + 0.02
-    for cap, th in ((1.5 * seed.radius + 0.01, thickness), (lenient, thickness), (lenient, 2.0 * thickness)):
+    for cap, th in ((_first_cap(seed.radius), thickness), (lenient, thickness), (lenient, 2.0 * thickness)):
         tracked = track(kd, start, seed.direction, seed.radius, step=step, thickness=th, s0=seed.s0 - step,
                         max_growth=3.0, max_misses=3, max_radius=cap)
         # a twig, a leaf cluster or a stub is not a first-order branch: those
         # are a metre long and more, so three slices at least
         if len(tracked) >= 3:
             break
-    tracked = _without_last_past_gap(tracked, step)
-    if len(tracked) < 3:
-        return tracked, th
-    ring = _ring_radius(kd, seed, thickness)
-    if ring > lenient:
-        centre, t, r, s_end = _last_ring(tracked)
-        more = track(kd, centre, t, r, step=step, thickness=th, s0=s_end, max_growth=3.0, max_misses=3,
-                     max_radius=1.2 * ring + 0.02)
-        if more:
-            tracked = _without_last_past_gap(tracked + more, step)
-    return tracked, th
+    return _without_last_past_gap(tracked, step), th
 
 
 def _axis_tree(axis: FloatArray) -> Any:
@@ -1318,6 +1373,7 @@ def trace_branches(
     at_base = (beyond >= LEAVING_SPAN[0]) & (beyond <= LEAVING_SPAN[1])
     base_points, base_beyond = pw[at_base], beyond[at_base]
     for found in branch_seeds(pw, centres, r[order], z_min=z_min, seed=seed):
+        found = _on_its_rings(kd, found, thickness, centres, r[order])
         tracked, th = _track_branch(kd, found, step, thickness)
         if len(tracked) < 3:
             continue
