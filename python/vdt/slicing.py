@@ -1069,17 +1069,18 @@ def leaving_direction(xyz: npt.ArrayLike, beyond: npt.ArrayLike, seed: BranchSee
     the seed's. On those plots the angles come within 5 degrees for 72 %
     (10 years: 91 to 92 %; 5 years 95 to 97 %).
 
+    A seed read from a thick branch's rings (``seed.on_axis``) already has
+    the branch's own direction, and that is returned as it is: its axis
+    is not the principal axis of a strip of the branch, which the turn
+    back was tuned on (turned back, on three simulated 20-year plots, the
+    angles of branches over 9 cm thick came within 5 degrees for 79
+    instead of 86 %).
+
     Args:
         xyz: The tree's wood points ``(n, 3)`` (m).
         beyond: Their horizontal distance out from the stem's surface ``(n,)`` (m).
         seed: Where the branch leaves, from :func:`branch_seeds`.
         axis: The traced centres ``(k, 3)`` (m), base first.
-
-    A seed read from a thick branch's rings (``seed.on_axis``) already has
-    the branch's own direction, and that is returned as it is: its axis
-    is not the principal axis of a strip of the branch, which the turn
-    back was tuned on (turned back, those branches' angles on the 20-year
-    plots came within 5 degrees for 79 instead of 86 %).
 
     Returns:
         A unit vector ``(3,)`` pointing away from the stem. Where fewer than
@@ -1305,7 +1306,8 @@ def trace_branches(
     """Finds the first-order branches of one tree and follows each outwards.
 
     Seeds come from the wood points round the measured stem
-    (:func:`branch_seeds`); each is then followed slice by slice through
+    (:func:`branch_seeds`), a thick branch's put on its axis from its rings
+    (:func:`_on_its_rings`); each is then followed slice by slice through
     *all* the tree's points (:func:`track`, tried again more leniently
     where it dies within three slices), because the wood/leaf score misses
     thin branches. A track of fewer than three slices is a twig, a leaf
