@@ -1136,8 +1136,8 @@ def _on_its_rings(kd: Any, seed: BranchSeed, thickness: float, centres: FloatArr
     direction, and the slabs are cut again across that.
 
     The seed is moved only where the rings are wider than the first cap of
-    :func:`_track_branch` (1.5 x its radius + 1 cm), which they would
-    otherwise be cut down to, and not onto the stem: not where the rings
+    :func:`_track_branch` (:func:`_branch_cap`, 1.5 x its radius + 1 cm),
+    which they would otherwise be cut down to, and not onto the stem: not where the rings
     are wider than 0.75 of the stem's radius there, nor where the line
     runs within :data:`MIN_SEED_ANGLE` of the stem, nor where its centre
     lies nearer the stem's surface than its radius (without these, 13 of
@@ -1169,7 +1169,7 @@ def _on_its_rings(kd: Any, seed: BranchSeed, thickness: float, centres: FloatArr
         line = (got[-1] - got[0]) / np.linalg.norm(got[-1] - got[0])
         d = line if float(line @ d) >= 0 else -line
         c, ring = np.mean(got, axis=0), float(np.median(widths))
-    if not ring > _first_cap(seed.radius):
+    if not ring > _branch_cap(seed.radius):
         return seed
     stem = _stem_direction(centres, float(c[2]))
     off_stem = float(np.degrees(np.arccos(min(abs(float(stem @ d)), 1.0))))
@@ -1178,16 +1178,6 @@ def _on_its_rings(kd: Any, seed: BranchSeed, thickness: float, centres: FloatArr
         return seed
     origin, s0 = _back_to_stem(c, d, centres)
     return replace(seed, centre=c, direction=d, origin=origin, s0=float(s0), radius=ring, on_axis=True)
-
-
-def _last_ring(tracked: list[tuple[Slice, npt.NDArray[np.intp]]]) -> tuple[FloatArray, FloatArray, float, float]:
-    """Where a track goes on from: its last piece's centre ``(3,)`` (m),
-    the slice's direction, the piece's radius (m, 5 mm at least) and the
-    slice's arc length (m), for :func:`track`'s ``start``, ``direction``,
-    ``radius`` and ``s0``."""
-    sl, piece = tracked[-1]
-    centre, radius = centre_radius(sl.xy[piece])
-    return sl.point(centre), sl.tangent, max(radius, 0.005), sl.s
 
 
 def _without_last_past_gap(tracked: list[tuple[Slice, npt.NDArray[np.intp]]],
@@ -1206,9 +1196,10 @@ def _without_last_past_gap(tracked: list[tuple[Slice, npt.NDArray[np.intp]]],
     return tracked
 
 
-def _first_cap(radius: float) -> float:
-    """The widest piece (m) the first try of :func:`_track_branch` takes on
-    a branch whose seed reads ``radius`` (m)."""
+def _branch_cap(radius: float) -> float:
+    """The widest piece (m) a branch's track takes where the branch reads
+    ``radius`` (m): a branch thins outwards (:func:`_track_branch`'s first
+    try, :func:`follow_on`)."""
     return 1.5 * radius + 0.01
 
 
@@ -1240,7 +1231,7 @@ def _track_branch(kd: Any, seed: BranchSeed, step: float,
     start = seed.centre - step * seed.direction  # the first cut goes through the seed itself: the base
     tracked: list[tuple[Slice, npt.NDArray[np.intp]]] = []
     lenient = 2.0 * seed.radius + 0.02
-    for cap, th in ((_first_cap(seed.radius), thickness), (lenient, thickness), (lenient, 2.0 * thickness)):
+    for cap, th in ((_branch_cap(seed.radius), thickness), (lenient, thickness), (lenient, 2.0 * thickness)):
         tracked = track(kd, start, seed.direction, seed.radius, step=step, thickness=th, s0=seed.s0 - step,
                         max_growth=3.0, max_misses=3, max_radius=cap)
         # a twig, a leaf cluster or a stub is not a first-order branch: those
@@ -1371,11 +1362,12 @@ def trace_branches(
     pw = p[w]
     # the wood a branch's direction at its base is read from, once per tree
     # rather than the whole tree's wood once per branch
-    beyond = _beyond_bark(pw, centres, r[order])
+    radii = r[order]
+    beyond = _beyond_bark(pw, centres, radii)
     at_base = (beyond >= LEAVING_SPAN[0]) & (beyond <= LEAVING_SPAN[1])
     base_points, base_beyond = pw[at_base], beyond[at_base]
-    for found in branch_seeds(pw, centres, r[order], z_min=z_min, seed=seed):
-        found = _on_its_rings(kd, found, thickness, centres, r[order])
+    for found in branch_seeds(pw, centres, radii, z_min=z_min, seed=seed):
+        found = _on_its_rings(kd, found, thickness, centres, radii)
         tracked, th = _track_branch(kd, found, step, thickness)
         if len(tracked) < 3:
             continue
@@ -1432,9 +1424,11 @@ def follow_on(xyz: npt.ArrayLike, branch: TracedBranch, *, step: float = 0.25,
     """
     if not branch.slices:
         return []
-    centre, t, radius, s_end = _last_ring(branch.slices)
-    return track(xyz, centre, t, radius, step=step, thickness=thickness, s0=s_end,
-                 max_misses=0, max_growth=3.0, max_radius=1.5 * radius + 0.01)
+    sl, piece = branch.slices[-1]
+    centre, radius = centre_radius(sl.xy[piece])
+    radius = max(radius, 0.005)
+    return track(xyz, sl.point(centre), sl.tangent, radius, step=step, thickness=thickness, s0=sl.s,
+                 max_misses=0, max_growth=3.0, max_radius=_branch_cap(radius))
 
 
 def tip_points(xyz: Any, axis: npt.ArrayLike, *, radius: float = 0.05,
