@@ -1137,8 +1137,8 @@ def _on_its_rings(kd: Any, seed: BranchSeed, thickness: float, centres: FloatArr
 
     The seed is moved only where the rings are wider than the first cap of
     :func:`_track_branch` (:func:`_branch_cap`, 1.5 x its radius + 1 cm),
-    which they would otherwise be cut down to, and not onto the stem: not where the rings
-    are wider than 0.75 of the stem's radius there, nor where the line
+    which they would otherwise be cut down to, and not onto the stem: not
+    where the rings are wider than 0.75 of the stem's radius there, nor where the line
     runs within :data:`MIN_SEED_ANGLE` of the stem, nor where its centre
     lies nearer the stem's surface than its radius (without these, 13 of
     the 20-year traces ran up the stem). Replayed on three plots per age
