@@ -299,6 +299,34 @@ def test_traced_branches_keep_their_far_ends_where_crowns_interlock():
     assert len(b) == 1 and b["length"].iloc[0] == pytest.approx(4.0, rel=0.1)
 
 
+
+def test_a_traced_branchs_twig_keeps_its_leaves_beside_a_neighbours_stem(monkeypatch):
+    """Tree A's branch (from 4 m, 60 degrees off the vertical) has a twig
+    (0.7 m, at 45 degrees) with leaves round its outer half, 0.4 m from
+    tree B's stem: through the leaves B's stem is nearer, and the paths give
+    B a third of them. The twig, found along A's branch, claims them."""
+    rng = np.random.default_rng(8)
+    xy = rng.uniform(-3, 5, (60000, 2))
+    d = np.array([np.sin(np.radians(60)), 0.0, np.cos(np.radians(60))])
+    branch = _tube(rng, [0, 0, 4.0], d, 0.035, 3.0, 25000)
+    branch = branch[np.hypot(branch[:, 0], branch[:, 1]) > 0.12]
+    base, td = np.array([0, 0, 4.0]) + 2.0 * d, np.array([0.0, 1.0, 1.0]) / np.sqrt(2)
+    twig = base + np.outer(rng.uniform(0.04, 0.7, 400), td) + rng.normal(0, 0.003, (400, 3))
+    leaves = base + np.outer(rng.uniform(0.35, 0.7, 1500), td) + rng.normal(0, 0.07, (1500, 3))
+    parts = [np.c_[xy, rng.normal(0, 0.005, len(xy))], _tube(rng, [0, 0, 0], [0, 0, 1], 0.12, 7.0, 80000),
+             _tube(rng, [1.75, 0.85, 0], [0, 0, 1], 0.12, 6.5, 60000), branch, twig, leaves]
+    cloud = vdt.PointCloud(np.vstack(parts))
+    n0 = sum(len(q) for q in parts[:4])
+    res = vdt.measure_plot(cloud, progress=False, method="limit", branch_step=0.25)
+    a_id = int(res.trees.sort_values("x").tree_id.iloc[0])
+    assert (res.labels["tree_id"][n0:] == a_id).mean() > 0.98
+    assert res.params["branch_reach"]["n_twig_points"] > 300 and res.params["branch_reach"]["n_claimed"] > 300
+    a = res.trees.set_index("tree_id").loc[a_id]
+    assert a["crown_width_ns"] == pytest.approx(0.12 + leaves[:, 1].max(), abs=0.05)
+    monkeypatch.setattr(pipeline, "claim_round", lambda tree_id, *args, **kwargs: np.array(tree_id))
+    paths = vdt.measure_plot(cloud, progress=False, method="limit", branch_step=0.25)
+    assert (paths.labels["tree_id"][n0 + len(twig):] == a_id).mean() < 0.8  # what the paths alone get wrong
+
 def test_a_failure_while_mending_crowns_keeps_the_first_segmentation(branched_tree, monkeypatch):
     cloud, _ = branched_tree
     plain = vdt.measure_plot(cloud, progress=False, method="limit", branch_step=0.25)

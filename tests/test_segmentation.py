@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from vdt import segmentation
 from vdt.segmentation import UNASSIGNED, detect_stems, segment_trees
 
 
@@ -260,3 +261,37 @@ def test_known_points_are_their_trees_seeds():
         segment_trees(pts, pts[:, 2], found, known={99: traced})
     with pytest.raises(ValueError, match="indices into the"):
         segment_trees(pts, pts[:, 2], found, known={a_id: [len(pts)]})
+
+
+def test_claim_round_gives_the_points_round_a_twig_to_its_tree():
+    """Leaves round tree 1's twig, which the paths gave to tree 2, go to
+    tree 1; tree 2's points further off, and its wood near the twig
+    (not movable), stay tree 2's; a point both trees claim is neither's."""
+    rng = np.random.default_rng(2)
+    twig = np.c_[np.linspace(0, 0.6, 30), np.zeros(30), np.zeros(30)]
+    leaves = twig[rng.integers(0, 30, 200)] + rng.normal(0, 0.08, (200, 3))
+    far = rng.uniform(1.0, 2.0, (100, 3))
+    wood = np.array([[0.3, 0.1, 0.0]])
+    xyz = np.vstack([twig, leaves, far, wood])
+    tree_id = np.full(len(xyz), 2)
+    movable = np.ones(len(xyz), bool)
+    movable[-1] = False
+    got = segmentation.claim_round(tree_id, xyz, {1: np.arange(30)}, radius=0.3, movable=movable)
+    near = np.linalg.norm(leaves[:, None] - twig[None], axis=2).min(axis=1) <= 0.3
+    assert (got[:30] == 1).all()
+    assert (got[30:230][near] == 1).all() and (got[30:230][~near] == 2).all()
+    assert (got[230:330] == 2).all() and got[-1] == 2
+    assert (tree_id == 2).all()  # a new array
+    both = segmentation.claim_round(tree_id, xyz, {1: np.arange(30), 3: [0]}, radius=0.0)
+    assert both[0] == 2 and (both[1:30] == 1).all()
+
+
+def test_claim_round_names_bad_input():
+    xyz = np.zeros((4, 3))
+    with pytest.raises(ValueError, match="4 points but 3 tree ids"):
+        segmentation.claim_round([1, 1, 1], xyz, {})
+    with pytest.raises(ValueError, match="indices into the 4 points"):
+        segmentation.claim_round([1, 1, 1, 1], xyz, {2: [4]})
+    with pytest.raises(ValueError, match="movable must be a mask of 4 points"):
+        segmentation.claim_round([1, 1, 1, 1], xyz, {2: [0]}, movable=[True])
+    assert segmentation.claim_round([1, 1, 1, 1], xyz, {}).tolist() == [1, 1, 1, 1]

@@ -937,3 +937,60 @@ def test_a_thin_branch_keeps_its_seed():
     traced = slicing.trace_branches(pts, np.ones(len(pts), bool), centres, np.full(13, 0.2), z_min=2.0)
     assert len(traced) == 1 and not traced[0].seed.on_axis
     assert abs(traced[0].included_angle - 45.0) < 1.5
+
+
+def _branch_with_twigs(rng):
+    """A branch along x (3 m, 3 cm in radius), three twigs off it, leaves
+    round it (5 cm discs 10 to 40 cm out) and a neighbour's twig passing
+    9 cm from its axis. Returns the points, the branch's axis and radii,
+    and each twig's base, unit direction, length and first point's row."""
+    s, a = rng.uniform(0, 3, 20000), rng.uniform(0, 2 * np.pi, 20000)
+    parts = [np.c_[s, 0.03 * np.cos(a), 0.03 * np.sin(a)]]
+    twigs = []
+    n = len(parts[0])
+    for x, angle, azimuth, length in ((0.8, 40.0, 90.0, 0.6), (1.5, 60.0, 200.0, 0.5), (2.2, 45.0, 320.0, 0.8)):
+        t, az = np.radians(angle), np.radians(azimuth)
+        d = np.array([np.cos(t), np.sin(t) * np.cos(az), np.sin(t) * np.sin(az)])
+        base = np.array([x, 0.0, 0.0])
+        parts.append(base + np.outer(rng.uniform(0.03, length, 300), d))
+        twigs.append((base, d, length, n))
+        n += 300
+    for _ in range(40):  # leaves: flat discs
+        c = np.array([rng.uniform(0.2, 2.8), 0, 0]) + rng.uniform(0.13, 0.43) * np.r_[0, np.cos(b := rng.uniform(0, 2 * np.pi)), np.sin(b)]
+        e1, e2 = np.linalg.qr(rng.normal(size=(3, 2)))[0].T
+        r, th = 0.05 * np.sqrt(rng.uniform(0, 1, 60)), rng.uniform(0, 2 * np.pi, 60)
+        parts.append(c + np.outer(r * np.cos(th), e1) + np.outer(r * np.sin(th), e2))
+    passing = np.outer(rng.uniform(-0.5, 0.5, 300), [0.5, 1.0, 0.0]) + [1.2, 0.0, 0.09]
+    parts.append(passing)
+    pts = np.vstack(parts) + rng.normal(0, 0.003, (sum(map(len, parts)), 3))
+    axis = np.c_[np.arange(0.0, 3.01, 0.25), np.zeros(13), np.zeros(13)]
+    return pts, axis, np.full(13, 0.03), twigs
+
+
+def test_twig_lines_find_each_twig_and_no_leaf_or_passing_twig():
+    rng = np.random.default_rng(3)
+    pts, axis, radii, twigs = _branch_with_twigs(rng)
+    found = slicing.twig_lines(pts, axis, radii, seed=1)
+    assert len(found) == 3
+    for base, d, length, first in twigs:
+        match = [t for t in found if np.degrees(np.arccos(np.clip(t.direction @ d, -1, 1))) < 6.0]
+        assert len(match) == 1
+        t = match[0]
+        rows = np.arange(first, first + 300)
+        assert np.isin(rows, t.points).mean() > 0.8  # most of the twig's points,
+        assert np.isin(t.points, rows).mean() > 0.9  # and little else
+        # the line ends where the twig does, measured from its start by the bark
+        assert float((t.start - base) @ d) + t.length == pytest.approx(length, abs=0.05)
+    again = slicing.twig_lines(pts, axis, radii, seed=1)
+    assert [t.points.tolist() for t in again] == [t.points.tolist() for t in found]
+
+
+def test_twig_lines_of_a_bare_branch_are_none_and_bad_input_is_named():
+    rng = np.random.default_rng(4)
+    pts, axis, radii, _ = _branch_with_twigs(rng)
+    assert slicing.twig_lines(pts[:20000], axis, radii) == []  # the branch alone
+    assert slicing.twig_lines(pts, axis[:1], radii[:1]) == []
+    with pytest.raises(ValueError, match="13 axis points but 12 radii"):
+        slicing.twig_lines(pts, axis, radii[:12])
+    with pytest.raises(ValueError, match="max_gap"):
+        slicing.twig_lines(pts, axis, radii, max_gap=0.0)

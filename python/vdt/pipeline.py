@@ -28,7 +28,7 @@ import os
 import platform
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -42,7 +42,7 @@ from .export import atomic_path, write_csv
 from .ground import ground_stage, remove_noise
 from .pointcloud import PointCloud
 from .metrics import branch_metrics, crown_metrics, plot_summary, stem_tilt
-from .segmentation import Stem, detect_stems, segment_trees
+from .segmentation import Stem, claim_round, detect_stems, segment_trees
 from .skeleton import Skeleton, build_skeleton
 from .woodleaf import separate_wood
 
@@ -522,6 +522,7 @@ def measure_plot(
     seg = segment_trees(xyz, height, det, exclude=g.ground, wood=path_wood, leaf_cost=leaf_cost, voxel=voxel,
                         max_gap=max_gap, float_gap=float_gap)
     stems, tree_of, short, detected = _drop_short(det.stems, seg.tree_id, height, min_tree_height)
+    crown_of = tree_of  # the trees' crowns: their points and those their twigs claim
     band_mid = 0.5 * (band[0] + band[1])
     slice_options = dict(band_mid=band_mid, step=step, thickness=thickness, max_thickness=max_thickness,
                          dbh_height=dbh_height, branch_step=branch_step, seed=seed)
@@ -533,17 +534,28 @@ def measure_plot(
         try:
             first = _slice_trees(stems, tree_of, xyz, height, wood & (tree_of > 0), offset, slice_options,
                                  show, "branches", crowns=False)
-            reach = _traced_reach(first, xyz, np.flatnonzero(~g.ground), branch_step, step, thickness, max_thickness)
+            reach, twigs = _traced_reach(first, xyz, np.flatnonzero(~g.ground), branch_step, step, thickness,
+                                         max_thickness, seed)
             # the segmentation knows the trees by their stems' detected ids,
             # which a stump left out before them no longer matches
             known = {detected[tree_id - 1]: rows for tree_id, rows in reach.items()}
             again = segment_trees(xyz, height, det, exclude=g.ground, wood=path_wood, leaf_cost=leaf_cost,
                                   voxel=voxel, max_gap=max_gap, float_gap=float_gap, known=known)
+            # the twigs claim the leaves round them for the crowns only: the
+            # stems and branches are measured on the paths' points, since
+            # the leaves round a branch's twigs fill the slabs along it
+            # (10-year seed 1: 93 of 105 branches found, 87 with them)
+            claimed = claim_round(again.tree_id, xyz, {detected[t - 1]: rows for t, rows in twigs.items()},
+                                  movable=~wood & ~g.ground)
+            n_claimed = int((claimed != again.tree_id).sum())
             kept = _drop_short(det.stems, again.tree_id, height, min_tree_height)
+            new_id = np.zeros(len(det.stems) + 1, np.int32)
+            new_id[kept[3]] = np.arange(1, len(kept[3]) + 1)
             # all or nothing: the trees and their points from one segmentation
-            seg, (stems, tree_of, short, _) = again, kept
-            params["branch_reach"] = {"n_known": seg.params["n_known"], "n_trees": len(known)}
-            del first, reach, known, again, kept
+            seg, (stems, tree_of, short, _), crown_of = again, kept, new_id[claimed]
+            params["branch_reach"] = {"n_known": seg.params["n_known"], "n_trees": len(known),
+                                      "n_twig_points": int(sum(map(len, twigs.values()))), "n_claimed": n_claimed}
+            del first, reach, twigs, known, again, claimed, kept
         except Exception as e:  # the crowns stay as the first segmentation gave them; the run goes on
             params["branch_reach"] = {"error": f"crowns not mended by the traced branches: {type(e).__name__}: {e}"}
         timings["branch_reach"] = round(time.perf_counter() - t_reach, 3)
@@ -553,13 +565,16 @@ def measure_plot(
     # the outlier filter is there for the ground's sake; sparse twig tips and
     # crown tops it dropped still belong to the tree they touch
     dropped_tree = _reattach(dropped_xyz, xyz, tree_of, g.dtm, reach=2.0 * voxel)
+    # a crown's outermost leaves are the filter's outliers most of all
+    dropped_crown = dropped_tree if crown_of is tree_of else _reattach(dropped_xyz, xyz, crown_of, g.dtm,
+                                                                         reach=2.0 * voxel)
     params["segmentation"]["n_reattached"] = int((dropped_tree > 0).sum())
     # and they are the tree's points from here on: a stem's top among the
     # leaves is a few points per slab, many of them alone (on three
     # simulated 20-year plots the filter took 120,000 to 134,000 points of
     # trees, and without them the stems' last tries reached 50 % of the
     # tops within 0.5 m, against 70 % with them)
-    back = np.flatnonzero(dropped_tree > 0)
+    back = np.flatnonzero((dropped_tree > 0) | (dropped_crown > 0))
     point_idx = np.r_[kept_idx, dropped_idx[back]]  # each measured point's row of the input
     if len(back):
         bx = dropped_xyz[back]
@@ -567,11 +582,12 @@ def measure_plot(
         height = np.r_[height, bx[:, 2] - g.dtm.height(bx[:, 0], bx[:, 1])]
         wood = np.r_[wood, np.zeros(len(back), bool)]
         tree_of = np.r_[tree_of, dropped_tree[back]]
+        crown_of = np.r_[crown_of, dropped_crown[back]]
     t = stage("segmentation", t)
 
     # --- per tree: axis, slices, components -----------------------------
     tree_rows, jobs_xy, jobs_meta, slice_members, branch_rows = _slice_trees(
-        stems, tree_of, xyz, height, wood, offset, slice_options, show, "trees")
+        stems, tree_of, xyz, height, wood, offset, slice_options, show, "trees", crown_of=crown_of)
     for m, members in zip(jobs_meta, slice_members):
         if m["kind"] == "stem":  # a stem section's points are wood, whatever their score
             wood[members] = True
@@ -588,7 +604,7 @@ def measure_plot(
 
     # --- per-point labels over the input --------------------------------
     tree_id = np.zeros(n_input, np.int32)
-    tree_id[point_idx] = tree_of
+    tree_id[point_idx] = crown_of
     wood_leaf = np.zeros(n_input, np.uint8)
     code = np.where(tree_of > 0, np.where(wood, WOOD_LEAF_CODES["wood"], WOOD_LEAF_CODES["leaf"]),
                     WOOD_LEAF_CODES["not_tree"])
@@ -632,16 +648,22 @@ _TREE_COLUMNS = ["tree_id", "x", "y", "z", "x_dbh", "y_dbh", "dbh", "dbh_area", 
 
 def _slice_trees(stems: list[Stem], tree_of: npt.NDArray[np.int32], xyz: FloatArray, height: FloatArray,
                  wood: npt.NDArray[np.bool_], offset: FloatArray, options: dict[str, Any], show: bool, desc: str,
-                 crowns: bool = True) -> tuple[list[dict[str, Any]], list[FloatArray], list[dict[str, Any]], list[npt.NDArray[np.intp]],
+                 crowns: bool = True, crown_of: npt.NDArray[np.int32] | None = None,
+                 ) -> tuple[list[dict[str, Any]], list[FloatArray], list[dict[str, Any]], list[npt.NDArray[np.intp]],
                             list[dict[str, Any]]]:
     """Every tree's row, crown metrics and slices (:func:`_slice_tree`):
     the rows, the slices' points and descriptions for the tape, their
     points' rows of ``xyz``, and the traced branches' rows. ``crowns``:
-    the crown metrics too (not for a pass whose rows are let go)."""
+    the crown metrics too (not for a pass whose rows are let go), and its
+    height, from the points ``crown_of`` gives each tree (default
+    ``tree_of``)."""
     from tqdm.auto import tqdm
 
     order = np.argsort(tree_of, kind="stable")
     bounds = np.searchsorted(tree_of[order], np.arange(len(stems) + 2))
+    crown_of = tree_of if crown_of is None else crown_of
+    crown_order = np.argsort(crown_of, kind="stable")
+    crown_bounds = np.searchsorted(crown_of[crown_order], np.arange(len(stems) + 2))
     tree_rows: list[dict[str, Any]] = []
     jobs_xy: list[FloatArray] = []
     jobs_meta: list[dict[str, Any]] = []
@@ -663,10 +685,13 @@ def _slice_trees(stems: list[Stem], tree_of: npt.NDArray[np.int32], xyz: FloatAr
             tree_rows.append(row)
             continue
         try:
+            cidx = crown_order[crown_bounds[stem.tree_id]:crown_bounds[stem.tree_id + 1]]
             cb = row["crown_base"] if np.isfinite(row["crown_base"]) else _crown_base(
-                xyz[idx, :2], height[idx], stem, options["band_mid"])
-            cm = crown_metrics(xyz[idx], height[idx], cb)
-            row.update({k: cm[k] for k in ("crown_width_ns", "crown_width_ew", "crown_volume")})
+                xyz[cidx, :2], height[cidx], stem, options["band_mid"])
+            cm = crown_metrics(xyz[cidx], height[cidx], cb)
+            top = xyz[cidx[np.argmax(height[cidx])], :2] + offset[:2]
+            row.update({k: cm[k] for k in ("height", "crown_width_ns", "crown_width_ew", "crown_volume")},
+                       x_top=float(top[0]), y_top=float(top[1]))
         except Exception as e:  # the tree keeps its other measurements
             row["reason"] = _join(row["reason"], f"crown metrics failed: {e}")
         tree_rows.append(row)
@@ -674,10 +699,13 @@ def _slice_trees(stems: list[Stem], tree_of: npt.NDArray[np.int32], xyz: FloatAr
 
 
 def _traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.intp], branch_step: float,
-                  stem_step: float, thickness: float, max_thickness: float) -> dict[int, npt.NDArray[np.intp]]:
+                  stem_step: float, thickness: float, max_thickness: float, seed: int = 0,
+                  ) -> tuple[dict[int, npt.NDArray[np.intp]], dict[int, npt.NDArray[np.intp]]]:
     """The points each tree's traced branches and stem reach (``first``: a
     :func:`_slice_trees` with branch tracing), as seeds of a second
-    segmentation, by tree id.
+    segmentation, by tree id; and the points of the branches' twigs
+    (:func:`vdt.slicing.twig_lines`), by tree id, which claim the points
+    round them after it (:func:`vdt.segmentation.claim_round`).
 
     The branches' are their slices' pieces, their pieces followed on
     through the plot's points ``free`` (the rows of ``xyz`` not ground)
@@ -698,7 +726,7 @@ def _traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.
         if m["kind"] == "branch":
             pieces.setdefault((m["tree_id"], m["branch_id"]), []).append(members)
     kd = cKDTree(xyz[free])
-    axes = []
+    axes, radii = [], []
     for b in branch_rows:
         more = slicing.follow_on(kd, b["traced"], step=branch_step, thickness=thickness)
         axis = np.vstack([b["traced"].axis, slicing.axis_points(more)])
@@ -706,10 +734,17 @@ def _traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.
         got.extend(free[sl.index[piece]] for sl, piece in more)
         got.append(free[slicing.tip_points(kd, axis)])
         axes.append(axis)
+        radii.append([max(slicing.centre_radius(sl.xy[piece])[1], 0.005) for sl, piece in b["traced"].slices + more])
     known: dict[int, list[npt.NDArray[np.intp]]] = {}
-    for b, passing in zip(branch_rows, slicing.passing_traces(axes, [b["tree_id"] for b in branch_rows])):
-        if not passing:
-            known.setdefault(b["tree_id"], []).extend(pieces.get((b["tree_id"], b["branch_id"]), []))
+    twigs: dict[int, list[npt.NDArray[np.intp]]] = {}
+    passing = slicing.passing_traces(axes, [b["tree_id"] for b in branch_rows])
+    for k, (b, axis, r) in enumerate(zip(branch_rows, axes, radii)):
+        if passing[k]:
+            continue
+        known.setdefault(b["tree_id"], []).extend(pieces.get((b["tree_id"], b["branch_id"]), []))
+        # each branch's own draws: its twigs do not hang on the branches before it
+        found = slicing.twig_lines(kd, axis, r, seed=(seed, k))
+        twigs.setdefault(b["tree_id"], []).extend(free[t.points] for t in found)
     nodes: dict[int, list[tuple[float, FloatArray, float]]] = {}
     for m in jobs_meta:
         if m["kind"] == "stem":
@@ -718,7 +753,8 @@ def _traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.
         top = _stem_top(kd, sorted(stem_nodes, key=lambda n: n[0]), stem_step, thickness, max_thickness)
         if len(top):
             known.setdefault(tree_id, []).append(free[top])
-    return {t: np.unique(np.concatenate(v)) for t, v in known.items() if v}
+    return ({t: np.unique(np.concatenate(v)) for t, v in known.items() if v},
+            {t: np.unique(np.concatenate(v)) for t, v in twigs.items() if v})
 
 
 #: How far (m) above the last ring of a stem, and how far round its line,
@@ -752,8 +788,6 @@ def _drop_short(stems: list[Stem], tree_id: npt.NDArray[np.int32], height: Float
     """Leaves out trees lower than ``min_height`` and numbers the rest 1, 2, ...
     Returns the stems kept, the renumbered per-point tree ids, the rejects,
     and the kept stems' ids as given (those of ``stems``)."""
-    from dataclasses import replace
-
     top = np.full(len(stems) + 1, -np.inf)
     np.maximum.at(top, tree_id, height)
     new_id = np.zeros(len(stems) + 1, np.int32)

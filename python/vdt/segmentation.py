@@ -532,6 +532,85 @@ def segment_trees(
     return Segmentation(tree_id, path_length, _report(p, h, kept, unassigned_mask, voxel, report_height), params)
 
 
+#: How far (m) round a twig's points the points go with them (:func:`claim_round`):
+#: about the spread of the leaves round a twig.
+CLAIM_RADIUS = 0.3
+
+
+def claim_round(
+    tree_id: npt.ArrayLike,
+    xyz: npt.ArrayLike,
+    claims: Mapping[int, npt.ArrayLike],
+    *,
+    radius: float = CLAIM_RADIUS,
+    movable: npt.ArrayLike | None = None,
+) -> npt.NDArray[np.int32]:
+    """Gives the points round points known to be a tree's to that tree,
+    after the paths: each claimed point, and each ``movable`` point within
+    ``radius`` of one, goes to the tree of the claimed point nearest it.
+
+    Where crowns interlock, the shortest path to a twig's leaves can be a
+    neighbour's: the twig is too thin for the wood score, and through
+    leaves the neighbour's branch is nearer. A twig found along its own
+    branch (:func:`vdt.slicing.twig_lines`) says whose the leaves round it
+    are. As seeds of the paths instead, the twigs' points also open paths
+    on past them: on a simulated 20-year plot one tree's twigs so took the
+    top of the tree beside it (height 1 m short of the truth to 6 m), and
+    here they can take no more than their own round.
+
+    A point two trees claim is neither's claim. Points not ``movable``
+    (e.g. the wood, where a neighbour's stem or branch may lie within
+    ``radius`` of a twig) keep their tree unless claimed themselves.
+
+    Args:
+        tree_id: Each point's tree ``(n,)``, e.g. :attr:`Segmentation.tree_id`.
+        xyz: The points ``(n, 3)`` (m).
+        claims: Points known to be each tree's, by tree id: indices into ``xyz``.
+        radius: How far round a claimed point its claim reaches (m).
+        movable: Mask ``(n,)`` of the points a claim may move (default all).
+
+    Returns:
+        The trees ``(n,)``, a new array.
+
+    Example:
+        >>> import numpy as np
+        >>> xyz = np.c_[np.arange(6) * 0.2, np.zeros(6), np.zeros(6)]
+        >>> claim_round([1, 1, 1, 2, 2, 2], xyz, {1: [3]}, radius=0.25).tolist()
+        [1, 1, 1, 1, 1, 2]
+    """
+    out = np.array(tree_id, dtype=np.int32, copy=True).ravel()
+    p = np.asarray(xyz, dtype=float).reshape(-1, 3)
+    if len(out) != len(p):
+        raise ValueError(f"{len(p)} points but {len(out)} tree ids")
+    if not (np.isfinite(radius) and radius >= 0):
+        raise ValueError(f"radius must be a length in metres >= 0, got {radius}")
+    move = np.ones(len(p), bool) if movable is None else np.asarray(movable, bool)
+    if move.shape != (len(p),):
+        raise ValueError(f"movable must be a mask of {len(p)} points, got shape {move.shape}")
+    rows, trees = [], []
+    for tid, index in claims.items():
+        k = np.unique(np.asarray(index, dtype=np.int64).ravel())
+        if len(k) and (k.min() < 0 or k.max() >= len(p)):
+            raise ValueError(f"claimed points of tree {tid} must be indices into the {len(p)} points")
+        rows.append(k)
+        trees.append(np.full(len(k), tid, np.int32))
+    if not rows or not sum(map(len, rows)):
+        return out
+    r, t = np.concatenate(rows), np.concatenate(trees)
+    seen, counts = np.unique(r, return_counts=True)
+    one = np.isin(r, seen[counts == 1])
+    r, t = r[one], t[one]
+    if not len(r):
+        return out
+    if radius > 0:
+        cand = np.flatnonzero(move)
+        d, j = cKDTree(p[r]).query(p[cand], distance_upper_bound=radius)
+        hit = np.isfinite(d)
+        out[cand[hit]] = t[j[hit]]
+    out[r] = t
+    return out
+
+
 def _follow_stems(p: FloatArray, kept: npt.NDArray[np.intp], inverse: npt.NDArray[np.int64], stems: list[Stem],
                   band_z: list[float], wood: npt.NDArray[np.bool_] | None,
                   ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int32], FloatArray]:

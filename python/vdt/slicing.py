@@ -1241,13 +1241,23 @@ def _track_branch(kd: Any, seed: BranchSeed, step: float,
     return _without_last_past_gap(tracked, step), th
 
 
+def _densified(axis: FloatArray, values: FloatArray | None = None, n: int = 10) -> tuple[FloatArray, FloatArray]:
+    """A traced axis ``(k, 3)`` with ``n`` points per slice step, in order,
+    and ``values`` ``(k,)`` (e.g. radii) interpolated along it (zeros if
+    None), so that a point between two slices is near the axis too."""
+    v = np.zeros(len(axis)) if values is None else np.asarray(values, dtype=float)
+    f = np.linspace(0.0, 1.0, n, endpoint=False)
+    pts = axis[:-1, None, :] + f[None, :, None] * np.diff(axis, axis=0)[:, None, :]
+    vals = v[:-1, None] + f[None, :] * np.diff(v)[:, None]
+    return np.vstack([pts.reshape(-1, 3), axis[-1:]]), np.concatenate([vals.ravel(), v[-1:]])
+
+
 def _axis_tree(axis: FloatArray) -> Any:
     """A KD-tree of a traced branch's axis ``(k, 3)``, ten points per slice
-    step, so that a centre cut between two of its slices is near it too."""
+    step (:func:`_densified`)."""
     from scipy.spatial import cKDTree
 
-    f = np.linspace(0.0, 1.0, 10, endpoint=False)[:, None, None]
-    return cKDTree(np.vstack([(axis[:-1] + f * np.diff(axis, axis=0)).reshape(-1, 3), axis[-1:]]))
+    return cKDTree(_densified(axis)[0])
 
 
 def _runs_along(axis: FloatArray, kd: Any) -> bool:
@@ -1475,6 +1485,185 @@ def tip_points(xyz: Any, axis: npt.ArrayLike, *, radius: float = 0.05,
     along = rel @ d
     on = (along >= 0) & (along <= length) & (np.linalg.norm(rel - np.outer(along, d), axis=1) <= radius)
     return np.sort(near[on])
+
+
+#: Where a twig's lines are drawn from and through (:func:`twig_lines`):
+#: points this far out from the branch's bark (m), where the twig leaves
+#: it, ...
+TWIG_FROM = (0.02, 0.08)
+#: ... and points this far out, a few decimetres along it.
+TWIG_THROUGH = (0.12, 0.3)
+#: Radius (m) of the tube round a twig's line that holds its points.
+TWIG_TUBE = 0.015
+
+
+@dataclass(frozen=True)
+class Twig:
+    """A line of points leaving a traced branch: one of its twigs, from :func:`twig_lines`.
+
+    Attributes:
+        start: Where its line starts ``(3,)`` (m), a point just outside the branch's bark.
+        direction: Its unit direction ``(3,)``, away from the branch.
+        length: How far its points go on along the line from ``start`` (m).
+        points: Its points: rows of the points given.
+    """
+
+    start: FloatArray
+    direction: FloatArray
+    length: float
+    points: npt.NDArray[np.intp] = field(repr=False)
+
+
+def twig_lines(
+    xyz: Any,
+    axis: npt.ArrayLike,
+    radii: npt.ArrayLike,
+    *,
+    starts: int = 300,
+    draws: int = 20,
+    angles: tuple[float, float] = (15.0, 85.0),
+    min_cover: float = 0.7,
+    max_gap: float = 0.1,
+    max_length: float = 1.0,
+    seed: int | tuple[int, ...] = 0,
+) -> list[Twig]:
+    """Finds the twigs of a traced branch: lines of points leaving its bark.
+
+    A twig is a centimetre thick or less, under the noise of a scan and too
+    thin for a ring in a slice, and the wood score cannot tell its points
+    from the leaves' (on the simulated 10-year rubber plot 34 % of twig
+    points and 31 % of leaf points pass the segmentation's wood threshold).
+    But its points lie on a line that leaves the branch, where a leaf's lie
+    on a patch. So lines are drawn from ``starts`` points :data:`TWIG_FROM`
+    out from the bark (the branch's axis and radius interpolated between
+    its slices), each through up to ``draws`` points :data:`TWIG_THROUGH`
+    out; a line is a twig's if, followed back, it meets the branch's axis
+    (within its radius + 2 cm) at ``angles`` degrees to it, and if points
+    fill its tube (:data:`TWIG_TUBE`) evenly: ``min_cover`` of its 2.5 cm
+    steps along the first 35 cm hold a point (the points thinned to one per
+    centimetre first: a leaf's many points across a tube fill one step).
+    The lines best filled are taken first, none starting within 6 cm and
+    15 degrees of one taken, and each is followed on until a gap of
+    ``max_gap`` (m) along it, up to ``max_length``, its tube widening by its
+    radius every 30 cm (a twig bends as it grows).
+
+    On three simulated rubber plots (5, 10 and 10 years), of the twigs of
+    the traced branches 30 to 50 % are found, and 92 % of the points
+    taken are the branch's own tree's.
+
+    Args:
+        xyz: Points ``(n, 3)`` (m), or a :class:`scipy.spatial.cKDTree` of them.
+        axis: The branch's centres ``(k, 3)`` (m), base first (two at least).
+        radii: Its radius there ``(k,)`` (m).
+        starts, draws: How many lines are drawn: from how many points near
+            the bark, through how many points further out each.
+        angles: Smallest and largest angle (degrees) between a twig and its branch.
+        min_cover: Share of a line's first 35 cm its points must fill.
+        max_gap, max_length: Lengths (m) a twig is followed across and to.
+        seed: Seed of the draws (an int, or several, as
+            :func:`numpy.random.default_rng` takes them): same input and
+            seed, same twigs.
+
+    Returns:
+        The twigs found, best filled first.
+
+    Example:
+        >>> import numpy as np
+        >>> rng = np.random.default_rng(1)
+        >>> s, a = rng.uniform(0, 2, 8000), rng.uniform(0, 2 * np.pi, 8000)
+        >>> branch = np.c_[s, 0.03 * np.cos(a), 0.03 * np.sin(a)]  # along x, 6 cm thick
+        >>> d = np.array([1.0, 1.0, 0.0]) / np.sqrt(2)  # a twig from x = 1 m, at 45 degrees
+        >>> twig = np.array([1.0, 0, 0]) + np.outer(rng.uniform(0.03, 0.6, 300), d)
+        >>> axis = np.c_[np.arange(0.0, 2.01, 0.25), np.zeros(9), np.zeros(9)]
+        >>> found = twig_lines(np.vstack([branch, twig]), axis, np.full(9, 0.03))
+        >>> len(found), np.round(found[0].direction, 1).tolist(), round(found[0].length + 0.05, 1)
+        (1, [0.7, 0.7, 0.0], 0.6)
+    """
+    from scipy.spatial import cKDTree
+
+    tree = xyz if isinstance(xyz, cKDTree) else cKDTree(np.asarray(xyz, dtype=float).reshape(-1, 3))
+    p = tree.data
+    a = np.asarray(axis, dtype=float).reshape(-1, 3)
+    r = np.asarray(radii, dtype=float).ravel()
+    if len(r) != len(a):
+        raise ValueError(f"{len(a)} axis points but {len(r)} radii")
+    _positive(max_gap=max_gap, max_length=max_length)
+    if len(a) < 2 or len(p) == 0 or not (np.isfinite(a).all() and np.isfinite(r).all()):
+        return []
+    rng = np.random.default_rng(seed)
+    dense, dense_r = _densified(a, r)
+    tangent = np.gradient(dense, axis=0)
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
+    on_axis = cKDTree(dense)
+    near = tree.query_ball_point(dense, float(dense_r.max()) + TWIG_THROUGH[1] + 0.05)
+    cand = np.unique(np.concatenate([np.asarray(n, np.intp) for n in near]))
+    if len(cand) == 0:
+        return []
+    d, j = on_axis.query(p[cand])
+    out = d - dense_r[j]
+    # past either end of the branch the bark is not where the axis says
+    t0, t1 = tangent[0], tangent[-1]
+    within = ((p[cand] - a[0]) @ t0 > 0) & ((p[cand] - a[-1]) @ t1 < 0)
+    sources = cand[(out >= TWIG_FROM[0]) & (out <= TWIG_FROM[1]) & within]
+    through = cand[(out >= TWIG_THROUGH[0]) & (out <= TWIG_THROUGH[1])]
+    shell = cand[(out >= TWIG_FROM[0]) & (out <= TWIG_THROUGH[1] + 0.05)]
+    if len(sources) == 0 or len(through) == 0:
+        return []
+    # one point per centimetre cell: coverage needs no more, and leaves are dense
+    shell = shell[np.unique(np.floor(p[shell] / 0.01).astype(np.int64), axis=0, return_index=True)[1]]
+    span, step = TWIG_THROUGH[1] + 0.05, 0.025
+    n_steps = int(round(span / step))
+    cos_lo, cos_hi = np.cos(np.radians(angles[1])), np.cos(np.radians(angles[0]))
+    picked = rng.choice(sources, min(starts, len(sources)), replace=False)
+    through_tree, shell_tree = cKDTree(p[through]), cKDTree(p[shell])
+    ahead = through_tree.query_ball_point(p[picked], TWIG_THROUGH[1] + 0.05)
+    around = shell_tree.query_ball_point(p[picked], span + TWIG_TUBE)
+    foot = on_axis.query(p[picked])[1]
+    lines: list[tuple[float, int, int, FloatArray]] = []
+    for src, nb, sn, k in zip(picked, ahead, around, foot):
+        if not nb or len(sn) < 8:
+            continue
+        dirs = p[through[rng.choice(np.asarray(nb), min(draws, len(nb)), replace=False)]] - p[src]
+        length = np.linalg.norm(dirs, axis=1)
+        dirs = dirs[length > 0.05] / length[length > 0.05, None]
+        # followed back, the line must meet the branch's axis, at an angle a twig leaves at
+        w = dense[k] - p[src]
+        back = dirs @ w
+        miss = np.linalg.norm(w[None, :] - back[:, None] * dirs, axis=1)
+        cos = np.abs(dirs @ tangent[k])
+        dirs = dirs[(miss <= dense_r[k] + 0.02) & (back <= 0.05) & (cos >= cos_lo) & (cos <= cos_hi)]
+        if not len(dirs):
+            continue
+        q = p[shell[np.asarray(sn)]] - p[src]
+        along = q @ dirs.T
+        in_tube = (np.einsum("ij,ij->i", q, q)[:, None] - along**2 <= TWIG_TUBE**2) & (along >= 0) & (along < span)
+        steps = np.where(in_tube, np.floor(along / step).astype(int), n_steps)
+        filled = np.zeros((n_steps + 1, len(dirs)), bool)
+        filled[steps, np.broadcast_to(np.arange(len(dirs)), steps.shape)] = True
+        cover = filled[:n_steps].sum(axis=0) / n_steps
+        for m in np.flatnonzero(cover >= min_cover):
+            lines.append((float(cover[m]), int(in_tube[:, m].sum()), int(src), dirs[m]))
+    lines.sort(key=lambda x: (-x[0], -x[1]))
+    taken: list[Twig] = []
+    used = np.zeros(len(p), bool)
+    cos_same = np.cos(np.radians(15.0))
+    for _, _, src, dd in lines:
+        if used[src] or any(float(np.linalg.norm(p[src] - t.start)) < 0.06 and float(dd @ t.direction) > cos_same
+                            for t in taken):
+            continue
+        start = p[src]
+        rows = np.asarray(tree.query_ball_point(start + 0.5 * max_length * dd, 0.5 * max_length + 3 * TWIG_TUBE), np.intp)
+        rel = p[rows] - start
+        along = rel @ dd
+        on = ((np.linalg.norm(rel - np.outer(along, dd), axis=1) <= TWIG_TUBE * (1 + np.maximum(along, 0) / 0.3))
+              & (along >= 0) & (along <= max_length))
+        ordered = np.sort(along[on])
+        gaps = np.flatnonzero(np.diff(ordered) > max_gap)
+        end = float(ordered[gaps[0]] if len(gaps) else ordered[-1])
+        rows = rows[on & (along <= end)]
+        used[rows] = True
+        taken.append(Twig(start, dd, end, np.sort(rows)))
+    return taken
 
 
 def passing_traces(axes: list[FloatArray], owners: npt.ArrayLike) -> npt.NDArray[np.bool_]:
