@@ -155,9 +155,11 @@ class PlotResult:
         skeletons: One :class:`vdt.skeleton.Skeleton` per measured tree.
         preview: An even subsample of the points (``xyz``, input
             coordinates, and ``tree_id``) for :meth:`export`'s picture.
-        labels: Per input point: ``tree_id`` (0: none), ``wood_leaf``
-            (:data:`WOOD_LEAF_CODES`) and ``slice_id`` (the ``section_id``
-            the point was measured in, 0: none).
+        labels: Per input point: ``tree_id`` (0: none; with branch
+            tracing, the leaves round a traced branch's twigs are its
+            tree's, though its stem and branches were measured without
+            them), ``wood_leaf`` (:data:`WOOD_LEAF_CODES`) and ``slice_id``
+            (the ``section_id`` the point was measured in, 0: none).
         source: The input: a path, or the in-memory cloud.
         offset: The local frame's origin in input coordinates (m).
         branches: One row per traced first-order branch: ``tree_id``,
@@ -425,8 +427,14 @@ def measure_plot(
             0.2 m at 10 years from 73 to 80 %. So does each stem's top,
             followed on through the plot's points with the leaves round
             it: 10-year heights within 0.2 m from 72 to 83 % (but 20-year
-            from 80 to 73 %, see ``benches/RESULTS.md``). A run takes 2.2
-            to 2.4 times as long as one without.
+            from 80 to 73 %, see ``benches/RESULTS.md``). And each traced
+            branch's twigs (:func:`vdt.slicing.twig_lines`) claim the
+            leaves within 0.3 m of them for the tree's crown
+            (:func:`vdt.segmentation.claim_round`): over 30 trees per age,
+            the widths' mean errors fall from 0.19 / 0.28 / 0.27 m to 0.15
+            / 0.23 / 0.25 m (N-S) and from 0.14 / 0.31 / 0.54 m to 0.13 /
+            0.24 / 0.50 m (E-W). A run takes 2.2 to 2.6 times as long as
+            one without.
         min_tree_height: A detected stem whose tree does not reach this
             height (m) is a stump, post or shrub: it goes to ``rejected``
             (kind ``"short"``) and its points to no tree.
@@ -606,7 +614,7 @@ def measure_plot(
     tree_id = np.zeros(n_input, np.int32)
     tree_id[point_idx] = crown_of
     wood_leaf = np.zeros(n_input, np.uint8)
-    code = np.where(tree_of > 0, np.where(wood, WOOD_LEAF_CODES["wood"], WOOD_LEAF_CODES["leaf"]),
+    code = np.where(crown_of > 0, np.where(wood, WOOD_LEAF_CODES["wood"], WOOD_LEAF_CODES["leaf"]),
                     WOOD_LEAF_CODES["not_tree"])
     wood_leaf[point_idx] = code
     slice_id = np.zeros(n_input, np.int32)
@@ -719,7 +727,13 @@ def _traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.
 
     The stem's are its top (:func:`_stem_top`): where a taller neighbour's
     crown reaches over a tree's upper stem, the first segmentation gives
-    the neighbour the stem and the leaves round its top."""
+    the neighbour the stem and the leaves round its top.
+
+    The twigs are those of the branches not passing another tree's stem
+    (:func:`vdt.slicing.passing_traces`), each branch with its own draws
+    (``seed`` and its place in ``first``). They are no seeds: their paths
+    would open on past them, into a neighbour's top (see
+    ``benches/RESULTS.md``, "Twigs claim the leaves round them")."""
     _, _, jobs_meta, slice_members, branch_rows = first
     pieces: dict[tuple[int, int], list[npt.NDArray[np.intp]]] = {}
     for m, members in zip(jobs_meta, slice_members):

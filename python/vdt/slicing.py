@@ -1547,9 +1547,9 @@ def twig_lines(
     ``max_gap`` (m) along it, up to ``max_length``, its tube widening by its
     radius every 30 cm (a twig bends as it grows).
 
-    On three simulated rubber plots (5, 10 and 10 years), of the twigs of
-    the traced branches 30 to 50 % are found, and 92 % of the points
-    taken are the branch's own tree's.
+    On four simulated rubber plots (5, 10, 10 and 20 years), 30 to 50 % of
+    the traced branches' twigs are found (31 % at 20 years), and over 90 %
+    of the points taken are the branch's own tree's.
 
     Args:
         xyz: Points ``(n, 3)`` (m), or a :class:`scipy.spatial.cKDTree` of them.
