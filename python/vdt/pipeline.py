@@ -557,6 +557,7 @@ def measure_plot(
                                   movable=~wood & ~g.ground)
             n_claimed = int((claimed != again.tree_id).sum())
             kept = _drop_short(det.stems, again.tree_id, height, min_tree_height)
+            # the crowns' trees numbered as the kept stems are (kept[3]: their ids as detected)
             new_id = np.zeros(len(det.stems) + 1, np.int32)
             new_id[kept[3]] = np.arange(1, len(kept[3]) + 1)
             # all or nothing: the trees and their points from one segmentation

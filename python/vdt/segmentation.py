@@ -604,7 +604,7 @@ def claim_round(
         return out
     if radius > 0:
         cand = np.flatnonzero(move)
-        d, j = cKDTree(p[r]).query(p[cand], distance_upper_bound=radius)
+        d, j = cKDTree(p[r]).query(p[cand], distance_upper_bound=radius, workers=-1)
         hit = np.isfinite(d)
         out[cand[hit]] = t[j[hit]]
     out[r] = t
