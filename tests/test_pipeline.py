@@ -323,6 +323,8 @@ def test_a_traced_branchs_twig_keeps_its_leaves_beside_a_neighbours_stem(monkeyp
     assert res.params["branch_reach"]["n_twig_points"] > 300 and res.params["branch_reach"]["n_claimed"] > 300
     a = res.trees.set_index("tree_id").loc[a_id]
     assert a["crown_width_ns"] == pytest.approx(0.12 + leaves[:, 1].max(), abs=0.05)
+    one = vdt.measure_plot(cloud, progress=False, method="limit", branch_step=0.25, jobs=1)
+    assert np.array_equal(one.labels["tree_id"], res.labels["tree_id"])  # whatever the thread count
     monkeypatch.setattr(pipeline, "claim_round", lambda tree_id, *args, **kwargs: np.array(tree_id))
     paths = vdt.measure_plot(cloud, progress=False, method="limit", branch_step=0.25)
     assert (paths.labels["tree_id"][n0 + len(twig):] == a_id).mean() < 0.8  # what the paths alone get wrong
