@@ -575,8 +575,8 @@ def measure_plot(
     # crown tops it dropped still belong to the tree they touch
     dropped_tree = _reattach(dropped_xyz, xyz, tree_of, g.dtm, reach=2.0 * voxel)
     # a crown's outermost leaves are the filter's outliers most of all
-    dropped_crown = dropped_tree if crown_of is tree_of else _reattach(dropped_xyz, xyz, crown_of, g.dtm,
-                                                                         reach=2.0 * voxel)
+    claims = crown_of is not tree_of
+    dropped_crown = _reattach(dropped_xyz, xyz, crown_of, g.dtm, reach=2.0 * voxel) if claims else dropped_tree
     params["segmentation"]["n_reattached"] = int((dropped_tree > 0).sum())
     # and they are the tree's points from here on: a stem's top among the
     # leaves is a few points per slab, many of them alone (on three
@@ -591,7 +591,7 @@ def measure_plot(
         height = np.r_[height, bx[:, 2] - g.dtm.height(bx[:, 0], bx[:, 1])]
         wood = np.r_[wood, np.zeros(len(back), bool)]
         tree_of = np.r_[tree_of, dropped_tree[back]]
-        crown_of = np.r_[crown_of, dropped_crown[back]]
+        crown_of = np.r_[crown_of, dropped_crown[back]] if claims else tree_of
     t = stage("segmentation", t)
 
     # --- per tree: axis, slices, components -----------------------------
@@ -670,9 +670,10 @@ def _slice_trees(stems: list[Stem], tree_of: npt.NDArray[np.int32], xyz: FloatAr
 
     order = np.argsort(tree_of, kind="stable")
     bounds = np.searchsorted(tree_of[order], np.arange(len(stems) + 2))
-    crown_of = tree_of if crown_of is None else crown_of
-    crown_order = np.argsort(crown_of, kind="stable")
-    crown_bounds = np.searchsorted(crown_of[crown_order], np.arange(len(stems) + 2))
+    crown_order, crown_bounds = order, bounds
+    if crown_of is not None and crown_of is not tree_of:
+        crown_order = np.argsort(crown_of, kind="stable")
+        crown_bounds = np.searchsorted(crown_of[crown_order], np.arange(len(stems) + 2))
     tree_rows: list[dict[str, Any]] = []
     jobs_xy: list[FloatArray] = []
     jobs_meta: list[dict[str, Any]] = []
@@ -744,12 +745,13 @@ def _traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.
     axes, radii = [], []
     for b in branch_rows:
         more = slicing.follow_on(kd, b["traced"], step=branch_step, thickness=thickness)
-        axis = np.vstack([b["traced"].axis, slicing.axis_points(more)])
+        more_axis, more_radii = slicing.axis_and_radii(more)
+        axis = np.vstack([b["traced"].axis, more_axis])
         got = pieces.setdefault((b["tree_id"], b["branch_id"]), [])
         got.extend(free[sl.index[piece]] for sl, piece in more)
         got.append(free[slicing.tip_points(kd, axis)])
         axes.append(axis)
-        radii.append([max(slicing.centre_radius(sl.xy[piece])[1], 0.005) for sl, piece in b["traced"].slices + more])
+        radii.append(np.maximum(np.r_[slicing.axis_and_radii(b["traced"].slices)[1], more_radii], 0.005))
     known: dict[int, list[npt.NDArray[np.intp]]] = {}
     twigs: dict[int, list[npt.NDArray[np.intp]]] = {}
     passing = slicing.passing_traces(axes, [b["tree_id"] for b in branch_rows])

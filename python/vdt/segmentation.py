@@ -596,10 +596,7 @@ def claim_round(
         trees.append(np.full(len(k), tid, np.int32))
     if not rows or not sum(map(len, rows)):
         return out
-    r, t = np.concatenate(rows), np.concatenate(trees)
-    seen, counts = np.unique(r, return_counts=True)
-    one = np.isin(r, seen[counts == 1])
-    r, t = r[one], t[one]
+    r, t = _one_owner(np.concatenate(rows), np.concatenate(trees))
     if not len(r):
         return out
     if radius > 0:
@@ -693,12 +690,19 @@ def _known_cells(known: Mapping[int, npt.ArrayLike], pos: npt.NDArray[np.int64],
         trees_of.append(np.full(len(c), tid, np.int32))
     c = np.concatenate(cells_of) if cells_of else np.zeros(0, np.int64)
     t = np.concatenate(trees_of) if trees_of else np.zeros(0, np.int32)
-    seen, counts = np.unique(c, return_counts=True)
-    one = np.isin(c, seen[counts == 1])
-    c, t = c[one], t[one]
+    c, t = _one_owner(c, t)
     z0 = np.asarray(band_z)[np.argsort(ids)][np.searchsorted(np.sort(ids), t)]
     rise = np.maximum(cells[c, 2] - z0, 0.0)
     return c, t, rise
+
+
+def _one_owner(items: npt.NDArray[np.int64], owners: npt.NDArray[np.int32],
+               ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int32]]:
+    """``items`` and their ``owners`` less every item listed more than once
+    (two trees claim it: it is neither's)."""
+    seen, counts = np.unique(items, return_counts=True)
+    one = np.isin(items, seen[counts == 1])
+    return items[one], owners[one]
 
 
 def _bridge(cells: FloatArray, cell_tree: npt.NDArray[np.int32], cell_dist: FloatArray, lost: npt.NDArray[np.intp],

@@ -27,8 +27,8 @@ from numpy.polynomial import Polynomial
 from .pointcloud import points_and_heights, principal_direction
 
 __all__ = ["StemAxis", "Slice", "BranchSeed", "TracedBranch", "stem_axis", "cut_slices", "components", "stem_component",
-           "centre_radius", "axis_points", "top_line", "extent_along", "track", "branch_seeds", "leaving_direction",
-           "trace_branches", "follow_on", "tip_points", "passing_traces"]
+           "centre_radius", "axis_points", "axis_and_radii", "top_line", "extent_along", "track", "branch_seeds", "leaving_direction",
+           "trace_branches", "follow_on", "tip_points", "Twig", "twig_lines", "passing_traces"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -452,9 +452,17 @@ def centre_radius(xy: FloatArray) -> tuple[FloatArray, float]:
 def axis_points(tracked: list[tuple[Slice, npt.NDArray[np.intp]]]) -> FloatArray:
     """The centres ``(k, 3)`` (m) of the pieces :func:`track` followed, in
     the points' coordinates: the axis of the stem or branch it tracked."""
+    return axis_and_radii(tracked)[0]
+
+
+def axis_and_radii(tracked: list[tuple[Slice, npt.NDArray[np.intp]]]) -> tuple[FloatArray, FloatArray]:
+    """The centres ``(k, 3)`` (m) of the pieces :func:`track` followed, as
+    :func:`axis_points` gives them, and their radii ``(k,)`` (m, from
+    :func:`centre_radius`)."""
     if not tracked:
-        return np.zeros((0, 3))
-    return np.array([sl.point(centre_radius(sl.xy[piece])[0]) for sl, piece in tracked])
+        return np.zeros((0, 3)), np.zeros(0)
+    fits = [(sl, *centre_radius(sl.xy[piece])) for sl, piece in tracked]
+    return np.array([sl.point(c) for sl, c, _ in fits]), np.array([r for _, _, r in fits])
 
 
 def top_line(centres: npt.ArrayLike, radii: npt.ArrayLike, *,
@@ -1645,10 +1653,10 @@ def twig_lines(
             lines.append((float(cover[m]), int(in_tube[:, m].sum()), int(src), dirs[m]))
     lines.sort(key=lambda x: (-x[0], -x[1]))
     taken: list[Twig] = []
-    used = np.zeros(len(p), bool)
+    used: set[int] = set()  # the points of the twigs taken: no start of another
     cos_same = np.cos(np.radians(15.0))
     for _, _, src, dd in lines:
-        if used[src] or any(float(np.linalg.norm(p[src] - t.start)) < 0.06 and float(dd @ t.direction) > cos_same
+        if src in used or any(float(np.linalg.norm(p[src] - t.start)) < 0.06 and float(dd @ t.direction) > cos_same
                             for t in taken):
             continue
         start = p[src]
@@ -1661,7 +1669,7 @@ def twig_lines(
         gaps = np.flatnonzero(np.diff(ordered) > max_gap)
         end = float(ordered[gaps[0]] if len(gaps) else ordered[-1])
         rows = rows[on & (along <= end)]
-        used[rows] = True
+        used.update(rows.tolist())
         taken.append(Twig(start, dd, end, np.sort(rows)))
     return taken
 
