@@ -563,6 +563,40 @@ def test_extent_along_reaches_the_end_of_a_thin_line_and_stops_at_a_gap() -> Non
         extent_along(pts, [0.0, 0.0, 0.0], d, radius=-1.0)
 
 
+def test_tip_spread_reads_a_round_scatter_and_cuts_a_leafy_tip_back(monkeypatch) -> None:
+    from vdt.slicing import tip_spread
+
+    rng = np.random.default_rng(5)
+    d = np.array([1.0, 2.0, 2.0]) / 3.0
+    a = np.cross(d, [0.0, 0.0, 1.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(d, a)
+    for sigma in (0.02, 0.05):
+        g = rng.normal(0.0, sigma, (5000, 2))
+        pts = np.outer(rng.uniform(0.0, 1.0, 5000), d) + np.outer(g[:, 0], a) + np.outer(g[:, 1], b)
+        assert tip_spread(pts, [0.0, 0.0, 0.0], d, 1.0) == pytest.approx(sigma, rel=0.1)
+    # a thin bare line spreads by its noise only; fewer than five points read as none
+    line = np.outer(np.linspace(0.0, 1.0, 200), d) + rng.normal(0.0, 0.002, (200, 3))
+    assert tip_spread(line, [0.0, 0.0, 0.0], d, 1.0) < 0.004
+    assert tip_spread(line[:3], [0.0, 0.0, 0.0], d, 1.0) == 0.0
+    with pytest.raises(ValueError, match="direction"):
+        tip_spread(line, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 1.0)
+    with pytest.raises(ValueError, match="window"):
+        tip_spread(line, [0.0, 0.0, 0.0], d, 1.0, window=0.0)
+    # a 2 m branch whose outer half bears leaves scattered 10 cm round it:
+    # the farthest leaves lie up to 20 cm past its tip, and the cut brings
+    # its length back towards the truth without going short of it
+    pts, label = _stem_with_branches(rng, [(4.0, 0.0, 60.0, 2.0)])
+    bd = np.array([np.sin(np.radians(60.0)), 0.0, np.cos(np.radians(60.0))])
+    leaves = np.outer(rng.uniform(1.0, 2.0, 4000), bd) + [0.0, 0.0, 4.0] + np.clip(rng.normal(0, 1, (4000, 3)), -2, 2) * 0.1
+    xyz, wood = np.vstack([pts, leaves]), np.r_[np.ones(len(pts), bool), np.zeros(4000, bool)]
+    centres = np.c_[np.zeros(15), np.zeros(15), np.arange(0.5, 8.0, 0.5)]
+    (cut,) = slicing.trace_branches(xyz, wood, centres, np.full(15, 0.15), z_min=2.0)
+    monkeypatch.setattr(slicing, "TIP_SPREAD_SHARE", 0.0)
+    (uncut,) = slicing.trace_branches(xyz, wood, centres, np.full(15, 0.15), z_min=2.0)
+    assert 2.0 <= cut.length < uncut.length - 0.02
+
+
 def test_slicing_docstring_examples_run() -> None:
     import doctest
 

@@ -27,7 +27,7 @@ from numpy.polynomial import Polynomial
 from .pointcloud import points_and_heights, principal_direction
 
 __all__ = ["StemAxis", "Slice", "BranchSeed", "TracedBranch", "stem_axis", "cut_slices", "components", "stem_component",
-           "centre_radius", "axis_points", "axis_and_radii", "top_line", "extent_along", "track", "branch_seeds", "leaving_direction",
+           "centre_radius", "axis_points", "axis_and_radii", "top_line", "extent_along", "tip_spread", "track", "branch_seeds", "leaving_direction",
            "trace_branches", "follow_on", "tip_points", "Twig", "twig_lines", "passing_traces"]
 
 FloatArray = npt.NDArray[np.float64]
@@ -735,6 +735,66 @@ def extent_along(
     return reached
 
 
+def tip_spread(
+    points: Any,
+    start: npt.ArrayLike,
+    direction: npt.ArrayLike,
+    reach: float,
+    *,
+    window: float = 0.3,
+    radius: float = 0.2,
+) -> float:
+    """How far the points round the end of a line scatter sideways (m).
+
+    The points within ``radius`` of the line from ``start`` along
+    ``direction`` and in its last ``window`` metres before ``reach`` (the
+    end, e.g. from :func:`extent_along`) are taken; their spread is the
+    root mean square of their distances from the line over the square root
+    of two: the standard deviation of a round scatter along either axis
+    across the line. A branch's leaves scatter round its axis alike in
+    every direction, past its tip too, so this is also about how far the
+    farthest of them lie beyond the wood's end (:data:`TIP_SPREAD_SHARE`).
+
+    Args:
+        points: A :class:`scipy.spatial.cKDTree` of the points, or the
+            points ``(n, 3)`` themselves (m).
+        start: Where the line starts ``(3,)`` (m).
+        direction: Its direction ``(3,)``; need not be unit length.
+        reach: Where along it the points end (m from ``start``).
+        window, radius: Lengths (m) of the stretch read and of its reach
+            to the sides.
+
+    Returns:
+        The spread (m); 0.0 with fewer than five points there.
+
+    Example:
+        >>> import numpy as np
+        >>> rng = np.random.default_rng(0)
+        >>> leaves = np.c_[rng.uniform(0, 1, 4000), rng.normal(0, 0.05, (4000, 2))]
+        >>> round(tip_spread(leaves, [0, 0, 0], [1, 0, 0], 1.0), 2)
+        0.05
+    """
+    from scipy.spatial import cKDTree
+
+    _positive(window=window, radius=radius)
+    tree = points if isinstance(points, cKDTree) else cKDTree(np.asarray(points, dtype=float).reshape(-1, 3))
+    c = np.asarray(start, dtype=float).reshape(3)
+    t = np.asarray(direction, dtype=float).reshape(3)
+    norm = float(np.linalg.norm(t))
+    if not (np.isfinite(c).all() and np.isfinite(t).all() and norm > 0 and np.isfinite(reach)):
+        raise ValueError("start, direction and reach must be finite and direction non-zero")
+    t = t / norm
+    end = c + float(reach) * t
+    idx = np.asarray(tree.query_ball_point(end - 0.5 * window * t, np.hypot(0.5 * window, radius)), dtype=np.intp)
+    rel = tree.data[idx] - end
+    along = rel @ t
+    side = np.linalg.norm(rel - np.outer(along, t), axis=1)
+    on = (along >= -window) & (along <= 0) & (side <= radius)
+    if on.sum() < 5:
+        return 0.0
+    return float(np.sqrt(np.mean(side[on] ** 2) / 2))
+
+
 def _lines(q: FloatArray, tol: float, min_points: int, rng: np.random.Generator,
            trials: int = 200, min_share: float = 0.1) -> list[npt.NDArray[np.intp]]:
     """The straight lines in a cluster of points, largest first (RANSAC):
@@ -1051,6 +1111,22 @@ class TracedBranch:
 #: than 0.1 m gains at one age what it loses at another.
 TIP_GAP = 0.05
 
+#: Share of the sideways spread of the points round a traced branch's tip
+#: that its length is cut back by (:func:`tip_spread`). A branch's leaves
+#: scatter round its axis as far past its tip as to either side of it, so
+#: the farthest point along the line (:func:`extent_along`) lies beyond the
+#: wood's end; the spread is that scatter read sideways, where the branch
+#: does not confound it. A bare tip spreads by the scan's noise only and
+#: keeps its length. Replayed on nine simulated plots (three per age,
+#: ``benches/branch_replay.py``), lengths within 20 % of the truth went
+#: 156 / 197 / 136 -> 163 / 196 / 142 of 202 / 247 / 220 found branches
+#: (5 / 10 / 20 years) with half the spread, 166 / 193 / 139 with all of it.
+#: Leaves scattered evenly round a straight tip would call for more (the
+#: farthest lie up to twice the spread past it), but where a branch bends
+#: away from its last direction the straight line already stops short of
+#: the tip, as at 10 years, and the whole cut takes those shorter still.
+TIP_SPREAD_SHARE = 0.5
+
 #: Points from this far to this far (m) out from the stem's surface tell a
 #: branch's direction where it leaves (:func:`leaving_direction`).
 LEAVING_SPAN = (0.03, 0.5)
@@ -1325,7 +1401,10 @@ def trace_branches(
     branch's length runs from the stem axis to its last slice and on along
     its last direction as far as points go (:func:`extent_along`, across
     gaps of :data:`TIP_GAP` at most): past the last ring the tracker found,
-    its thin end in the leaves is a line of points rather than a ring.
+    its thin end in the leaves is a line of points rather than a ring. The
+    leaves round the tip scatter past it, so that reach is cut back by a
+    share of how far they scatter sideways (:func:`tip_spread`,
+    :data:`TIP_SPREAD_SHARE`).
 
     Args:
         xyz: The tree's points ``(n, 3)`` (m).
@@ -1404,8 +1483,10 @@ def trace_branches(
         # slices' arc lengths run from the seed's origin, the length from this
         origin, s0 = _back_to_stem(found.centre, leaving, centres)
         ends = axis[-3:]
-        ahead = (extent_along(kd, ends[-1], ends[-1] - ends[0], max_gap=TIP_GAP)
-                 if np.linalg.norm(ends[-1] - ends[0]) > 0 else 0.0)
+        ahead = 0.0
+        if np.linalg.norm(ends[-1] - ends[0]) > 0:
+            ahead = extent_along(kd, ends[-1], ends[-1] - ends[0], max_gap=TIP_GAP)
+            ahead = max(ahead - TIP_SPREAD_SHARE * tip_spread(kd, ends[-1], ends[-1] - ends[0], ahead), 0.0)
         length = float(tracked[-1][0].s - found.s0 + s0 + max(ahead, 0.5 * th))
         out.append(TracedBranch(found, leaving, origin, tracked, th, axis, angle, length))
     return out
