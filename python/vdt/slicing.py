@@ -673,6 +673,27 @@ def track(
     return out
 
 
+def _as_tree(points: Any) -> Any:
+    """A :class:`scipy.spatial.cKDTree` of ``points``, or ``points`` if it is one."""
+    from scipy.spatial import cKDTree
+
+    return points if isinstance(points, cKDTree) else cKDTree(np.asarray(points, dtype=float).reshape(-1, 3))
+
+
+def _near_line(tree: Any, start: FloatArray, t: FloatArray, lo: float, hi: float,
+               radius: float) -> tuple[npt.NDArray[np.intp], FloatArray]:
+    """The rows of ``tree``'s points within ``radius`` of the line from
+    ``start`` along the unit ``t``, between ``lo`` and ``hi`` metres along
+    it, and their distances from the line (m)."""
+    mid, half = start + 0.5 * (lo + hi) * t, 0.5 * (hi - lo)
+    near = np.asarray(tree.query_ball_point(mid, np.hypot(half, radius)), dtype=np.intp)
+    rel = tree.data[near] - start
+    along = rel @ t
+    side = np.linalg.norm(rel - np.outer(along, t), axis=1)
+    on = (along >= lo) & (along <= hi) & (side <= radius)
+    return near[on], side[on]
+
+
 def extent_along(
     points: Any,
     start: npt.ArrayLike,
@@ -712,10 +733,8 @@ def extent_along(
         >>> round(extent_along(line, [0, 0, 0], [1, 0, 0], radius=0.03, step=0.05), 2)
         0.94
     """
-    from scipy.spatial import cKDTree
-
     _positive(radius=radius, step=step, max_gap=max_gap, max_length=max_length)
-    tree = points if isinstance(points, cKDTree) else cKDTree(np.asarray(points, dtype=float).reshape(-1, 3))
+    tree = _as_tree(points)
     c = np.asarray(start, dtype=float).reshape(3)
     t = np.asarray(direction, dtype=float).reshape(3)
     norm = float(np.linalg.norm(t))
@@ -774,25 +793,18 @@ def tip_spread(
         >>> round(tip_spread(leaves, [0, 0, 0], [1, 0, 0], 1.0), 2)
         0.05
     """
-    from scipy.spatial import cKDTree
-
     _positive(window=window, radius=radius)
-    tree = points if isinstance(points, cKDTree) else cKDTree(np.asarray(points, dtype=float).reshape(-1, 3))
+    tree = _as_tree(points)
     c = np.asarray(start, dtype=float).reshape(3)
     t = np.asarray(direction, dtype=float).reshape(3)
     norm = float(np.linalg.norm(t))
     if not (np.isfinite(c).all() and np.isfinite(t).all() and norm > 0 and np.isfinite(reach)):
         raise ValueError("start, direction and reach must be finite and direction non-zero")
     t = t / norm
-    end = c + float(reach) * t
-    idx = np.asarray(tree.query_ball_point(end - 0.5 * window * t, np.hypot(0.5 * window, radius)), dtype=np.intp)
-    rel = tree.data[idx] - end
-    along = rel @ t
-    side = np.linalg.norm(rel - np.outer(along, t), axis=1)
-    on = (along >= -window) & (along <= 0) & (side <= radius)
-    if on.sum() < 5:
+    _, side = _near_line(tree, c, t, float(reach) - window, float(reach), radius)
+    if len(side) < 5:
         return 0.0
-    return float(np.sqrt(np.mean(side[on] ** 2) / 2))
+    return float(np.sqrt(np.mean(side ** 2) / 2))
 
 
 def _lines(q: FloatArray, tol: float, min_points: int, rng: np.random.Generator,
@@ -1555,10 +1567,8 @@ def tip_points(xyz: Any, axis: npt.ArrayLike, *, radius: float = 0.05,
         >>> round(float(twig[tip_points(twig, axis), 0].max()), 2)
         1.3
     """
-    from scipy.spatial import cKDTree
-
     _positive(radius=radius, max_length=max_length)
-    tree = xyz if isinstance(xyz, cKDTree) else cKDTree(np.asarray(xyz, dtype=float).reshape(-1, 3))
+    tree = _as_tree(xyz)
     a = np.asarray(axis, dtype=float).reshape(-1, 3)
     if len(a) < 2:
         return np.zeros(0, np.intp)
@@ -1569,11 +1579,7 @@ def tip_points(xyz: Any, axis: npt.ArrayLike, *, radius: float = 0.05,
     length = extent_along(tree, end, d, max_length=max_length)
     if length <= 0:
         return np.zeros(0, np.intp)
-    near = np.asarray(tree.query_ball_point(end + 0.5 * length * d, 0.5 * length + radius), dtype=np.intp)
-    rel = tree.data[near] - end
-    along = rel @ d
-    on = (along >= 0) & (along <= length) & (np.linalg.norm(rel - np.outer(along, d), axis=1) <= radius)
-    return np.sort(near[on])
+    return np.sort(_near_line(tree, end, d, 0.0, length, radius)[0])
 
 
 #: Where a twig's lines are drawn from and through (:func:`twig_lines`):
@@ -1670,7 +1676,7 @@ def twig_lines(
     """
     from scipy.spatial import cKDTree
 
-    tree = xyz if isinstance(xyz, cKDTree) else cKDTree(np.asarray(xyz, dtype=float).reshape(-1, 3))
+    tree = _as_tree(xyz)
     p = tree.data
     a = np.asarray(axis, dtype=float).reshape(-1, 3)
     r = np.asarray(radii, dtype=float).ravel()
