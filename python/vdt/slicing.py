@@ -771,8 +771,9 @@ def tip_spread(
     root mean square of their distances from the line over the square root
     of two: the standard deviation of a round scatter along either axis
     across the line. A branch's leaves scatter round its axis alike in
-    every direction, past its tip too, so this is also about how far the
-    farthest of them lie beyond the wood's end (:data:`TIP_SPREAD_SHARE`).
+    every direction, past its tip too, so this also says how far past the
+    wood's end they reach: the farthest of a round Gaussian scatter lie
+    about twice the spread beyond it (:data:`TIP_SPREAD_SHARE`).
 
     Args:
         points: A :class:`scipy.spatial.cKDTree` of the points, or the
