@@ -9,8 +9,8 @@ true one) is compared with its truth:
   stem tilt (within 1 degree): the share of trees within the target and the
   mean absolute error;
 - first-order branches: the share of true branches found, of those the
-  share with length within 20 % and included angle within 5 degrees
-  (targets 80 %, and the two tolerances); the share of traced branches that
+  count and share with length within 20 % and included angle within 5
+  degrees (targets 80 %, and the two tolerances); the share of traced branches that
   are true ones, and the mean error of the number of branches per tree
   (Table 2's count). A traced branch is the true branch that most of the
   scanned points in its slices come from (the simulator labels each point
@@ -206,7 +206,8 @@ def row(label: str, raw: dict[str, list[float]]) -> str:
     n_found_b, n_true_b, n_ours_b = sum(raw["n_found_b"]), sum(raw["n_true_b"]), sum(raw["n_ours_b"])
     return (f"| {label} | {found}/{n_true} | {cell('height', 0.2)} | {cell('crown_width_ns', 0.3)} | "
             f"{cell('crown_width_ew', 0.3)} | {cell('tilt', 1.0)} | {n_found_b}/{n_true_b} ({pct(n_found_b, n_true_b)}) | "
-            f"{pct(sum(raw['length_ok']), n_found_b)} | {pct(sum(raw['angle_ok']), n_found_b)} | "
+            f"{sum(raw['length_ok'])} ({pct(sum(raw['length_ok']), n_found_b)}) | "
+            f"{sum(raw['angle_ok'])} ({pct(sum(raw['angle_ok']), n_found_b)}) | "
             f"{pct(n_found_b, n_ours_b)} | {np.mean(raw['count_error']):.1f} (mean) | "
             f"{np.median(raw['volume']):.2f} (median) | {top} | {cell('height_true_points', 0.2)} / "
             f"{cell('crown_width_ns_true_points', 0.3)} / {cell('crown_width_ew_true_points', 0.3)} | "
