@@ -964,6 +964,38 @@ def test_a_thick_branch_leaves_at_its_own_angle(radius, elevation):
     assert abs(b.length - 3.0) < 0.2
 
 
+def test_a_thick_seed_read_pointing_down_keeps_its_seed():
+    """Rings read along a line pointing down more than a seed may
+    (MAX_ZENITH) do not move the seed: on a real pine plot such a line was
+    traced 12.6 m down a stem. The same branch pointing up is moved."""
+    from scipy.spatial import cKDTree
+
+    for elevation, moved in ((-55.0, False), (30.0, True)):
+        pts, centres = _straight_branch(np.random.default_rng(3), 0.08, elevation)
+        e = np.radians(elevation)
+        d = np.array([np.cos(e), 0.0, np.sin(e)])
+        seed = slicing.BranchSeed(centre=np.array([0.0, 0.0, 3.0]) + 0.6 * d, direction=d, origin=np.array([0.0, 0.0, 3.0]),
+                                  s0=0.6, radius=0.02, n_points=50)
+        got = slicing._on_its_rings(cKDTree(pts), seed, 0.05, centres, np.full(13, 0.2))
+        assert got.on_axis == moved
+        if not moved:
+            assert got is seed
+
+
+def test_a_branch_track_is_no_wider_than_its_stem():
+    """A track that widens past the stem's radius where the branch leaves
+    (times STEM_RADIUS_CAP) runs along a stem, not a branch: it stops."""
+    from scipy.spatial import cKDTree
+
+    d = np.array([1.0, 0.0, 1.0]) / np.sqrt(2.0)
+    kd = cKDTree(_even_tube(d, 0.035, 2.0, 20000))
+    seed = slicing.BranchSeed(centre=0.3 * d, direction=d, origin=np.zeros(3), s0=0.3, radius=0.03, n_points=50)
+    tracked, _ = slicing._track_branch(kd, seed, 0.25, 0.05, stem_radius=0.05)
+    assert len(tracked) == 7  # a stem 5 cm in radius: the 3.5 cm branch is followed to its end
+    # a stem 2 cm in radius: 1.25 times that is under the branch's 3.5 cm
+    assert len(slicing._track_branch(kd, seed, 0.25, 0.05, stem_radius=0.02)[0]) < 3
+
+
 def test_a_thin_branch_keeps_its_seed():
     """A branch within the line tolerance is its seed's line: its seed is
     not read again from rings."""

@@ -884,6 +884,17 @@ def _stem_direction(centres: FloatArray, z: float) -> FloatArray:
     return -t if t[2] < 0 else t
 
 
+#: Largest angle (degrees) from straight up a branch may leave the stem at
+#: (:func:`branch_seeds`' ``max_zenith``; a direction read again from a thick
+#: branch's rings is held to it too, :func:`_on_its_rings`).
+MAX_ZENITH = 100.0
+
+
+def _zenith(d: FloatArray) -> float:
+    """Angle (degrees) of the unit direction ``d`` from straight up."""
+    return float(np.degrees(np.arccos(np.clip(d[2], -1.0, 1.0))))
+
+
 #: Smallest angle (degrees) between a branch seed's line and the stem that
 #: :func:`branch_seeds` follows back to its closest approach to the stem axis;
 #: a steeper line is followed back as if it left at this angle.
@@ -926,7 +937,7 @@ def branch_seeds(
     eps: float = 0.05,
     min_points: int = 15,
     max_offset: float = 0.15,
-    max_zenith: float = 100.0,
+    max_zenith: float = MAX_ZENITH,
     min_junction: int = 10,
     line_tolerance: float | None = 0.05,
     seed: int = 0,
@@ -1056,7 +1067,7 @@ def branch_seeds(
         origin, s0 = _back_to_stem(centre, d, c)
         miss = float(np.hypot(origin[0] - np.interp(origin[2], c[:, 2], c[:, 0]),
                               origin[1] - np.interp(origin[2], c[:, 2], c[:, 1])))
-        if miss > np.interp(origin[2], c[:, 2], r) + max_offset or np.degrees(np.arccos(np.clip(d[2], -1, 1))) > max_zenith:
+        if miss > np.interp(origin[2], c[:, 2], r) + max_offset or _zenith(d) > max_zenith:
             continue
         line = (q - centre) - np.outer((q - centre) @ d, d)
         radius = float(np.median(np.linalg.norm(line, axis=1)))
@@ -1238,7 +1249,10 @@ def _on_its_rings(kd: Any, seed: BranchSeed, thickness: float, centres: FloatArr
     where the rings are wider than 0.75 of the stem's radius there, nor where the line
     runs within :data:`MIN_SEED_ANGLE` of the stem, nor where its centre
     lies nearer the stem's surface than its radius (without these, 13 of
-    the 20-year traces ran up the stem). Replayed on three plots per age
+    the 20-year traces ran up the stem), nor where the line points down
+    more than :data:`MAX_ZENITH` allows a seed (on the real pine plot
+    ``LPine1_demo.laz`` one such line, 33 degrees off straight down, was
+    traced 12.6 m down a stem). Replayed on three plots per age
     (``benches/branch_replay.py``), against the seeds as they were, with
     thick branches carried on past their cap: 20-year angles within 5
     degrees 72 -> 74 % (for branches over 4.5 cm, 78 -> 86 %), found 217
@@ -1271,7 +1285,7 @@ def _on_its_rings(kd: Any, seed: BranchSeed, thickness: float, centres: FloatArr
     stem = _stem_direction(centres, float(c[2]))
     off_stem = float(np.degrees(np.arccos(min(abs(float(stem @ d)), 1.0))))
     if (ring > 0.75 * float(np.interp(c[2], centres[:, 2], radii)) or off_stem < MIN_SEED_ANGLE
-            or float(_beyond_bark(c[None, :], centres, radii)[0]) < ring):
+            or float(_beyond_bark(c[None, :], centres, radii)[0]) < ring or _zenith(d) > MAX_ZENITH):
         return seed
     origin, s0 = _back_to_stem(c, d, centres)
     return replace(seed, centre=c, direction=d, origin=origin, s0=float(s0), radius=ring, on_axis=True)
@@ -1300,8 +1314,21 @@ def _branch_cap(radius: float) -> float:
     return 1.5 * radius + 0.01
 
 
-def _track_branch(kd: Any, seed: BranchSeed, step: float,
-                  thickness: float) -> tuple[list[tuple[Slice, npt.NDArray[np.intp]]], float]:
+#: Widest piece a branch's track takes, as a multiple of the stem's radius
+#: where the branch leaves it (:func:`_track_branch`). A first-order branch
+#: is thinner than its stem there; a track that widens past it runs along
+#: the stem, or along a neighbour's (on the real pine plot
+#: ``LPine1_demo.laz`` two such tracks read 6.9 and 7.1 m). The margin is for
+#: the pieces' radius, read from points with noise and twigs round them.
+#: Replayed on nine simulated plots (``benches/branch_replay.py``), traced
+#: branches 234 / 283 / 297 -> 217 / 280 / 296 (5 / 10 / 20 years), found
+#: 202 / 247 / 220 -> 201 / 247 / 221; at 1.0 times the stem's radius,
+#: 209 / 280 / 290 traced but 200 / 247 / 217 found.
+STEM_RADIUS_CAP = 1.25
+
+
+def _track_branch(kd: Any, seed: BranchSeed, step: float, thickness: float,
+                  stem_radius: float = np.inf) -> tuple[list[tuple[Slice, npt.NDArray[np.intp]]], float]:
     """One branch followed outwards from its seed (:func:`track`), tried
     again, more leniently, where the track dies within three slices.
 
@@ -1321,7 +1348,9 @@ def _track_branch(kd: Any, seed: BranchSeed, step: float,
 
     A thick branch's seed reads thinner still, and the caps would stop its
     track short of its end: such seeds are read from the branch's rings
-    first (:func:`_on_its_rings`).
+    first (:func:`_on_its_rings`). No cap is wider than
+    :data:`STEM_RADIUS_CAP` times ``stem_radius`` (m), the stem's radius
+    where the branch leaves it.
 
     Returns the ``(slice, piece)`` pairs and the slabs' thickness (m).
     """
@@ -1330,7 +1359,7 @@ def _track_branch(kd: Any, seed: BranchSeed, step: float,
     lenient = 2.0 * seed.radius + 0.02
     for cap, th in ((_branch_cap(seed.radius), thickness), (lenient, thickness), (lenient, 2.0 * thickness)):
         tracked = track(kd, start, seed.direction, seed.radius, step=step, thickness=th, s0=seed.s0 - step,
-                        max_growth=3.0, max_misses=3, max_radius=cap)
+                        max_growth=3.0, max_misses=3, max_radius=min(cap, STEM_RADIUS_CAP * stem_radius))
         # a twig, a leaf cluster or a stub is not a first-order branch: those
         # are a metre long and more, so three slices at least
         if len(tracked) >= 3:
@@ -1478,7 +1507,8 @@ def trace_branches(
     base_points, base_beyond = pw[at_base], beyond[at_base]
     for found in branch_seeds(pw, centres, radii, z_min=z_min, seed=seed):
         found = _on_its_rings(kd, found, thickness, centres, radii)
-        tracked, th = _track_branch(kd, found, step, thickness)
+        tracked, th = _track_branch(kd, found, step, thickness,
+                                    float(np.interp(found.origin[2], centres[:, 2], radii)))
         if len(tracked) < 3:
             continue
         axis = axis_points(tracked)
