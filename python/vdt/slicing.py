@@ -624,12 +624,8 @@ def track(
     p = kd.data if kd is not None else np.asarray(xyz, dtype=float)
     if p.ndim != 2 or p.shape[1] != 3:
         raise ValueError(f"xyz must have shape (n, 3), got {p.shape}")
-    c = np.asarray(start, dtype=float).reshape(3)
-    t = np.asarray(direction, dtype=float).reshape(3)
-    if not (np.isfinite(c).all() and np.isfinite(t).all() and np.linalg.norm(t) > 0):
-        raise ValueError("start and direction must be finite and direction non-zero")
+    c, t = _ray(start, direction)
     _positive(radius=radius, step=step, thickness=thickness)
-    t = t / np.linalg.norm(t)
     out: list[tuple[Slice, npt.NDArray[np.intp]]] = []
     if len(p) == 0:
         return out
@@ -671,6 +667,16 @@ def track(
         c, r = new_c, max(r_new, 0.005)
         recent = (recent + [r])[-3:]
     return out
+
+
+def _ray(start: npt.ArrayLike, direction: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """``start`` ``(3,)`` and ``direction`` made unit, checked finite and non-zero."""
+    c = np.asarray(start, dtype=float).reshape(3)
+    t = np.asarray(direction, dtype=float).reshape(3)
+    norm = float(np.linalg.norm(t))
+    if not (np.isfinite(c).all() and np.isfinite(t).all() and norm > 0):
+        raise ValueError("start and direction must be finite and direction non-zero")
+    return c, t / norm
 
 
 def _as_tree(points: Any) -> Any:
@@ -735,12 +741,7 @@ def extent_along(
     """
     _positive(radius=radius, step=step, max_gap=max_gap, max_length=max_length)
     tree = _as_tree(points)
-    c = np.asarray(start, dtype=float).reshape(3)
-    t = np.asarray(direction, dtype=float).reshape(3)
-    norm = float(np.linalg.norm(t))
-    if not (np.isfinite(c).all() and np.isfinite(t).all() and norm > 0):
-        raise ValueError("start and direction must be finite and direction non-zero")
-    t = t / norm
+    c, t = _ray(start, direction)
     reached = 0.0
     for k in range(1, int(round(max_length / step)) + 1):
         d = k * step
@@ -796,12 +797,9 @@ def tip_spread(
     """
     _positive(window=window, radius=radius)
     tree = _as_tree(points)
-    c = np.asarray(start, dtype=float).reshape(3)
-    t = np.asarray(direction, dtype=float).reshape(3)
-    norm = float(np.linalg.norm(t))
-    if not (np.isfinite(c).all() and np.isfinite(t).all() and norm > 0 and np.isfinite(reach)):
-        raise ValueError("start, direction and reach must be finite and direction non-zero")
-    t = t / norm
+    c, t = _ray(start, direction)
+    if not np.isfinite(reach):
+        raise ValueError(f"reach must be a finite distance (m), got {reach}")
     _, side = _near_line(tree, c, t, float(reach) - window, float(reach), radius)
     if len(side) < 5:
         return 0.0
@@ -1525,11 +1523,11 @@ def trace_branches(
         # and it left the stem where that line meets the stem's axis: the
         # slices' arc lengths run from the seed's origin, the length from this
         origin, s0 = _back_to_stem(found.centre, leaving, centres)
-        ends = axis[-3:]
+        end, last = axis[-1], axis[-1] - axis[-3:][0]  # the line of the last three centres
         ahead = 0.0
-        if np.linalg.norm(ends[-1] - ends[0]) > 0:
-            ahead = extent_along(kd, ends[-1], ends[-1] - ends[0], max_gap=TIP_GAP)
-            ahead = max(ahead - TIP_SPREAD_SHARE * tip_spread(kd, ends[-1], ends[-1] - ends[0], ahead), 0.0)
+        if np.linalg.norm(last) > 0:
+            ahead = extent_along(kd, end, last, max_gap=TIP_GAP)
+            ahead = max(ahead - TIP_SPREAD_SHARE * tip_spread(kd, end, last, ahead), 0.0)
         length = float(tracked[-1][0].s - found.s0 + s0 + max(ahead, 0.5 * th))
         out.append(TracedBranch(found, leaving, origin, tracked, th, axis, angle, length))
     return out
