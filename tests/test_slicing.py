@@ -1060,3 +1060,28 @@ def test_twig_lines_of_a_bare_branch_are_none_and_bad_input_is_named():
         slicing.twig_lines(pts, axis, radii[:12])
     with pytest.raises(ValueError, match="max_gap"):
         slicing.twig_lines(pts, axis, radii, max_gap=0.0)
+
+
+def test_twig_lines_find_a_sparsely_scanned_twig_and_follow_it_past_a_leaf_gap():
+    """A twig seen from afar: a point every 4 cm (a 2.5 cm step of its line
+    in three holds none) and 12 cm of it hidden behind a leaf. The defaults
+    take it and follow it to its end; the stricter settings they replaced
+    (``min_cover=0.7``, ``max_gap=0.1``) miss it or stop at the gap."""
+    rng = np.random.default_rng(5)
+    s, a = rng.uniform(0, 3, 20000), rng.uniform(0, 2 * np.pi, 20000)
+    branch = np.c_[s, 0.03 * np.cos(a), 0.03 * np.sin(a)]
+    d = np.array([1.0, 0.0, 1.0]) / np.sqrt(2)
+    u = np.arange(0.03, 0.81, 0.04)
+    u = u[(u < 0.45) | (u > 0.54)]  # points at 0.43 and 0.55 m
+    twig = np.array([1.5, 0.0, 0.0]) + np.outer(u, d)
+    pts = np.vstack([branch, twig]) + rng.normal(0, 0.002, (len(branch) + len(twig), 3))
+    axis = np.c_[np.arange(0.0, 3.01, 0.25), np.zeros(13), np.zeros(13)]
+    radii = np.full(13, 0.03)
+    found = slicing.twig_lines(pts, axis, radii, seed=0)
+    assert len(found) == 1
+    t = found[0]
+    assert np.degrees(np.arccos(np.clip(t.direction @ d, -1, 1))) < 6.0
+    assert float((t.start - [1.5, 0, 0]) @ d) + t.length == pytest.approx(u[-1], abs=0.03)  # past the gap
+    assert set(t.points.tolist()) <= set(range(len(branch), len(pts)))  # the twig's points only
+    strict = slicing.twig_lines(pts, axis, radii, seed=0, min_cover=0.7, max_gap=0.1)
+    assert not strict or max(float((x.start - [1.5, 0, 0]) @ d) + x.length for x in strict) < 0.5

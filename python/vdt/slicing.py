@@ -1646,8 +1646,8 @@ def twig_lines(
     starts: int = 300,
     draws: int = 20,
     angles: tuple[float, float] = (15.0, 85.0),
-    min_cover: float = 0.7,
-    max_gap: float = 0.1,
+    min_cover: float = 0.55,
+    max_gap: float = 0.15,
     max_length: float = 1.0,
     seed: int | tuple[int, ...] = 0,
 ) -> list[Twig]:
@@ -1662,18 +1662,27 @@ def twig_lines(
     out from the bark (the branch's axis and radius interpolated between
     its slices), each through up to ``draws`` points :data:`TWIG_THROUGH`
     out; a line is a twig's if, followed back, it meets the branch's axis
-    (within its radius + 2 cm) at ``angles`` degrees to it, and if points
+    (passes within its radius + 2 cm of the axis's local line, behind its
+    source) at ``angles`` degrees to it, and if points
     fill its tube (:data:`TWIG_TUBE`) evenly: ``min_cover`` of its 2.5 cm
     steps along the first 35 cm hold a point (the points thinned to one per
     centimetre first: a leaf's many points across a tube fill one step).
-    The lines best filled are taken first, none starting within 6 cm and
-    15 degrees of one taken, and each is followed on until a gap of
-    ``max_gap`` (m) along it, up to ``max_length``, its tube widening by its
-    radius every 30 cm (a twig bends as it grows).
+    The lines best filled are taken first, none within 15 degrees of one
+    taken and starting on its line (within two tubes of it), and each is
+    followed on until a gap of ``max_gap`` (m) along it, up to
+    ``max_length``, its tube widening by its radius every 30 cm (a twig
+    bends as it grows).
 
-    On four simulated rubber plots (5, 10, 10 and 20 years), 30 to 50 % of
-    the traced branches' twigs are found (31 % at 20 years), and over 90 %
-    of the points taken are the branch's own tree's.
+    On four simulated rubber plots (5 years seed 0, 10 years seeds 1 and
+    3, 20 years seed 2; ``python benches/twig_replay.py``), of the twigs
+    that reach the traced part of their branch 93 / 93 / 92 % are found
+    (5 / 10 / 20 years), the lines reach 82 to 84 % of their length, and
+    86 to 92 % of the points they take are their branch's tree's. With
+    ``min_cover=0.7`` and ``max_gap=0.1`` 82 / 78 / 75 % are found; with
+    those and a line's meeting with the axis read at the axis point
+    nearest its source (which turns away any source more than a few
+    centimetres out on a twig at 45 degrees), 68 / 68 / 63 %, at the
+    same share of the tree's points.
 
     Args:
         xyz: Points ``(n, 3)`` (m), or a :class:`scipy.spatial.cKDTree` of them.
@@ -1700,7 +1709,8 @@ def twig_lines(
         >>> twig = np.array([1.0, 0, 0]) + np.outer(rng.uniform(0.03, 0.6, 300), d)
         >>> axis = np.c_[np.arange(0.0, 2.01, 0.25), np.zeros(9), np.zeros(9)]
         >>> found = twig_lines(np.vstack([branch, twig]), axis, np.full(9, 0.03))
-        >>> len(found), np.round(found[0].direction, 1).tolist(), round(found[0].length + 0.05, 1)
+        >>> t = found[0]  # where it ends, from the twig's base on the branch's axis:
+        >>> len(found), np.round(t.direction, 1).tolist(), round(float((t.start - [1.0, 0, 0]) @ d) + t.length, 1)
         (1, [0.7, 0.7, 0.0], 0.6)
     """
     from scipy.spatial import cKDTree
@@ -1750,12 +1760,21 @@ def twig_lines(
         dirs = p[through[rng.choice(np.asarray(nb), min(draws, len(nb)), replace=False)]] - p[src]
         length = np.linalg.norm(dirs, axis=1)
         dirs = dirs[length > 0.05] / length[length > 0.05, None]
-        # followed back, the line must meet the branch's axis, at an angle a twig leaves at
-        w = dense[k] - p[src]
-        back = dirs @ w
-        miss = np.linalg.norm(w[None, :] - back[:, None] * dirs, axis=1)
-        cos = np.abs(dirs @ tangent[k])
-        dirs = dirs[(miss <= dense_r[k] + 0.02) & (back <= 0.05) & (cos >= cos_lo) & (cos <= cos_hi)]
+        # followed back, the line must meet the branch's axis, at an angle a
+        # twig leaves at. Where they meet is the two lines' closest approach
+        # (the axis straight near the source), not the axis point nearest
+        # the source: from a source 8 cm out a 45-degree twig meets the
+        # axis 8 cm back along it, and a line back to that nearest point
+        # would pass 5 cm off it
+        e, w = tangent[k], p[src] - dense[k]
+        b, dw, ew = dirs @ e, dirs @ w, float(e @ w)
+        sin2 = np.maximum(1.0 - b * b, 1e-12)
+        t = (b * ew - dw) / sin2  # along the line from the source to the meeting
+        along_axis = (ew - b * dw) / sin2  # and along the axis from its point nearest the source
+        miss = np.linalg.norm(w[None, :] + t[:, None] * dirs - along_axis[:, None] * e[None, :], axis=1)
+        cos = np.abs(b)
+        dirs = dirs[(miss <= dense_r[k] + 0.02) & (t <= 0.05) & (np.abs(along_axis) <= 0.5)
+                    & (cos >= cos_lo) & (cos <= cos_hi)]
         if not len(dirs):
             continue
         q = p[shell[np.asarray(sn)]] - p[src]
@@ -1772,7 +1791,7 @@ def twig_lines(
     used: set[int] = set()  # the points of the twigs taken: no start of another
     cos_same = np.cos(np.radians(15.0))
     for _, _, src, dd in lines:
-        if src in used or any(float(np.linalg.norm(p[src] - t.start)) < 0.06 and float(dd @ t.direction) > cos_same
+        if src in used or any(float(dd @ t.direction) > cos_same and _off_line(p[src], t) < 2 * TWIG_TUBE
                             for t in taken):
             continue
         start = p[src]
@@ -1788,6 +1807,13 @@ def twig_lines(
         used.update(rows.tolist())
         taken.append(Twig(start, dd, end, np.sort(rows)))
     return taken
+
+
+def _off_line(point: FloatArray, twig: Twig) -> float:
+    """How far (m) a point lies off a twig's line, the line taken on
+    back past its start: a source nearer the bark on the same twig."""
+    rel = point - twig.start
+    return float(np.linalg.norm(rel - (rel @ twig.direction) * twig.direction))
 
 
 def passing_traces(axes: list[FloatArray], owners: npt.ArrayLike) -> npt.NDArray[np.bool_]:

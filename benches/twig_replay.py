@@ -1,0 +1,197 @@
+"""Twig finding replayed on captured plots: how many of the traced branches' twigs are found.
+
+A traced branch's twigs (second-order branches, a centimetre thick) claim
+the leaves round them for their tree's crown (``vdt.slicing.twig_lines``,
+then ``vdt.segmentation.claim_round``); the crown widths of
+``skeleton_metrics.py`` hang on them. This captures, per simulated plot,
+what the pipeline hands its branch reach (``pipeline._traced_reach``: the
+first pass's traced branches and the plot's points), with every point's
+true tree and part, into ``benches/out/twigs/``, stopping the run there;
+and replays the branches' reach and their twigs on every capture.
+
+A true twig counts if at least 10 of its points were scanned and one lies
+within 15 cm of its traced branch's axis (as far as the branch was
+followed); it is found if 3 of the points a twig line takes are its own.
+Per age the table gives the twigs found, how far along them the lines
+reach (summed over the found ones), how many lines were taken, and the
+share of the lines' points that are their branch's tree's (the rest are
+a neighbour's: they claim the wrong leaves).
+
+On 2 cores a plot captures in about a minute and replays in one to two::
+
+    python benches/twig_replay.py capture rubber-10y 1 3    # plots (preset, seeds)
+    python benches/twig_replay.py replay                    # every capture, the defaults
+    python benches/twig_replay.py replay min_cover=0.7 max_gap=0.1   # other twig_lines settings
+"""
+
+from __future__ import annotations
+
+import pickle
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from skeleton_metrics import OUT, point_labels  # noqa: E402
+
+CAPTURES = OUT / "twigs"
+
+
+class _Captured(BaseException):
+    """Stops a measure_plot once its branch reach's input is kept (not an
+    Exception: the pipeline's own fallback must not catch it)."""
+
+
+def capture(preset: str, seed: int) -> Path:
+    """Runs one simulated plot up to its branch reach and keeps that
+    stage's input, with each point's true tree, first-order branch and part."""
+    import vdt
+    from vdt import pipeline
+    from vdt.synthetic import plot
+
+    got: dict[str, Any] = {}
+    reach, denoise = pipeline._traced_reach, pipeline.remove_noise
+
+    def keep(first: Any, xyz: Any, free: Any, branch_step: float, stem_step: float, thickness: float,
+             max_thickness: float, seed: int = 0) -> Any:
+        _, _, jobs_meta, slice_members, branch_rows = first
+        got.update(jobs_meta=jobs_meta, slice_members=slice_members, branch_rows=branch_rows, xyz=xyz.copy(),
+                   free=free.copy(), branch_step=branch_step, thickness=thickness, seed=seed)
+        raise _Captured
+
+    def kept_rows(cloud: Any, *args: Any, **kwargs: Any) -> Any:
+        out = denoise(cloud, *args, **kwargs)
+        got["rows"] = np.flatnonzero(out[1])
+        return out
+
+    scene = plot(preset, seed=seed)
+    scan = scene.scan(seed=seed)
+    pipeline._traced_reach, pipeline.remove_noise = keep, kept_rows
+    try:
+        vdt.measure_plot(scan, progress=False, branch_step=0.25, seed=0)
+    except _Captured:
+        pass
+    finally:
+        pipeline._traced_reach, pipeline.remove_noise = reach, denoise
+    if "free" not in got:
+        raise SystemExit(f"{preset} seed {seed}: the run never reached its branch reach (no branches traced?)")
+    rows = got.pop("rows")
+    xyz = np.asarray(scan.points.xyz)
+    # the pipeline's points are the denoised rows, in order, less its local origin
+    if not np.allclose(got["xyz"], xyz[rows] - np.floor(xyz.min(axis=0)), atol=1e-6):
+        raise SystemExit("the captured points are not the denoised rows of the scan: the pipeline changed")
+    tree, branch = point_labels(scene, scan)
+    part = np.asarray(scan.points.attributes["part_id"])
+    first_of = {}
+    for t in scene.trees:
+        parts = np.unique(part[tree == t.tree_id])
+        first_of[t.tree_id] = dict(zip(parts.tolist(), t.first_order(parts).tolist()))
+    got.update(tree=tree[rows], branch=branch[rows], part=part[rows], first_of=first_of)
+    CAPTURES.mkdir(parents=True, exist_ok=True)
+    path = CAPTURES / f"{preset}_{seed}.pkl"
+    tmp = path.with_suffix(".tmp")
+    with open(tmp, "wb") as f:
+        pickle.dump(got, f)
+    tmp.replace(path)
+    return path
+
+
+def replay(path: Path, **options: Any) -> Counter:
+    """The captured branches followed on as the pipeline follows them, their
+    twigs found (``slicing.twig_lines(**options)``) and scored."""
+    from scipy.spatial import cKDTree
+    from vdt import slicing
+
+    with open(path, "rb") as f:
+        c = pickle.load(f)
+    xyz, free, tree, part, first_of = c["xyz"], c["free"], c["tree"], c["part"], c["first_of"]
+    kd = cKDTree(xyz[free])
+    t0 = time.perf_counter()
+    pieces: dict[tuple[int, int], list[np.ndarray]] = {}
+    for m, members in zip(c["jobs_meta"], c["slice_members"]):
+        if m["kind"] == "branch":
+            pieces.setdefault((m["tree_id"], m["branch_id"]), []).append(members)
+    axes, radii = [], []
+    for b in c["branch_rows"]:  # as pipeline._traced_reach does
+        more = slicing.follow_on(kd, b["traced"], step=c["branch_step"], thickness=c["thickness"])
+        more_axis, more_radii = slicing.axis_and_radii(more)
+        axes.append(np.vstack([b["traced"].axis, more_axis]))
+        radii.append(np.maximum(np.r_[slicing.axis_and_radii(b["traced"].slices)[1], more_radii], 0.005))
+        pieces.setdefault((b["tree_id"], b["branch_id"]), []).extend(free[sl.index[p]] for sl, p in more)
+    passing = slicing.passing_traces(axes, [b["tree_id"] for b in c["branch_rows"]])
+    tot: Counter = Counter()
+    for k, (b, axis, r) in enumerate(zip(c["branch_rows"], axes, radii)):
+        if passing[k]:
+            continue
+        own = np.concatenate(pieces[(b["tree_id"], b["branch_id"])])
+        labelled = c["branch"][own] > 0
+        if not labelled.any():
+            continue
+        pairs, counts = np.unique(np.c_[tree[own][labelled], c["branch"][own][labelled]], axis=0, return_counts=True)
+        true_tree, true_branch = (int(v) for v in pairs[counts.argmax()])
+        found = slicing.twig_lines(kd, axis, r, seed=(c["seed"], k), **options)
+        tot["lines"] += len(found)
+        reach: dict[int, float] = {}
+        for t in found:
+            rows = free[t.points]
+            tot["points"] += len(rows)
+            mine = rows[tree[rows] == true_tree]
+            tot["points_own"] += len(mine)
+            for p, n in Counter(part[mine].tolist()).items():
+                if n >= 3:
+                    reach[p] = max(reach.get(p, 0.0), t.length)
+        on_axis = cKDTree(axis)
+        of_tree = tree == true_tree
+        for p, first in first_of[true_tree].items():
+            if first != true_branch or p in (true_branch, 0) or p < 0:
+                continue
+            pts = xyz[of_tree & (part == p)]
+            if len(pts) < 10:
+                continue
+            d = on_axis.query(pts)[0]
+            if d.min() > 0.15:
+                continue
+            tot["twigs"] += 1
+            if p in reach:
+                length = float(np.linalg.norm(pts - pts[d.argmin()], axis=1).max())
+                tot["found"] += 1
+                tot["length"] += length
+                tot["reached"] += min(reach[p], length)
+    tot["seconds"] = time.perf_counter() - t0
+    return tot
+
+
+def main() -> None:
+    args = sys.argv[1:]
+    if len(args) >= 3 and args[0] == "capture":
+        for seed in args[2:]:
+            print(f"captured: {capture(args[1], int(seed))}", flush=True)
+        return
+    if not args or args[0] != "replay":
+        raise SystemExit(__doc__)
+    options = {}
+    for a in args[1:]:
+        key, _, value = a.partition("=")
+        options[key] = int(value) if key in ("starts", "draws") else float(value)
+    files = sorted(CAPTURES.glob("*.pkl"))
+    if not files:
+        raise SystemExit(f"no captures in {CAPTURES}: run `python benches/twig_replay.py capture rubber-10y 1` first")
+    print(f"twig_lines({', '.join(f'{k}={v}' for k, v in options.items())})")
+    print("| plot | twigs found | length reached | lines | points their tree's | seconds |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    ages: dict[str, Counter] = {}
+    for f in files:
+        ages.setdefault(f.stem.rsplit("_", 1)[0], Counter()).update(replay(f, **options))
+    for age, t in ages.items():
+        n = sum(f.stem.rsplit("_", 1)[0] == age for f in files)
+        print(f"| {age} ({n} plot{'s' if n > 1 else ''}) | {t['found']}/{t['twigs']} ({t['found'] / max(t['twigs'], 1):.0%}) | "
+              f"{t['reached'] / max(t['length'], 1e-9):.0%} | {t['lines']} | {t['points_own'] / max(t['points'], 1):.0%} | "
+              f"{t['seconds']:.0f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
