@@ -32,7 +32,7 @@ import pickle
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -123,17 +123,27 @@ def replay(path: Path) -> dict[str, int]:
     return tot
 
 
-def main() -> None:
+def command(usage: str, capture: Callable[[str, int], Path]) -> list[str] | None:
+    """A replay script's command line: ``capture PRESET SEED...`` captures
+    those plots (and gives None); ``replay ARGS...`` gives ARGS; anything
+    else stops with ``usage``."""
     args = sys.argv[1:]
     if len(args) >= 3 and args[0] == "capture":
         for seed in args[2:]:
             print(f"captured: {capture(args[1], int(seed))}", flush=True)
-        return
+        return None
     if not args or args[0] != "replay":
-        raise SystemExit(__doc__)
+        raise SystemExit(usage)
+    return args[1:]
+
+
+def main() -> None:
+    args = command(__doc__, capture)
+    if args is None:
+        return
     files = sorted(CAPTURES.glob("*.pkl"))
-    if len(args) > 1:
-        files = [f for f in files if f.stem.rsplit("_", 1)[0] in args[1:]]
+    if args:
+        files = [f for f in files if f.stem.rsplit("_", 1)[0] in args]
     if not files:
         raise SystemExit(f"no captures in {CAPTURES}: run `python benches/branch_replay.py capture rubber-10y 1` first")
     print("| plot | branches found | length within 20 % | angle within 5 deg | traced that are true | seconds |")

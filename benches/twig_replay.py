@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from branch_replay import command  # noqa: E402
 from skeleton_metrics import OUT, point_labels  # noqa: E402
 
 CAPTURES = OUT / "twigs"
@@ -166,15 +167,11 @@ def replay(path: Path, **options: Any) -> Counter:
 
 
 def main() -> None:
-    args = sys.argv[1:]
-    if len(args) >= 3 and args[0] == "capture":
-        for seed in args[2:]:
-            print(f"captured: {capture(args[1], int(seed))}", flush=True)
+    args = command(__doc__, capture)
+    if args is None:
         return
-    if not args or args[0] != "replay":
-        raise SystemExit(__doc__)
     options = {}
-    for a in args[1:]:
+    for a in args:
         key, _, value = a.partition("=")
         options[key] = int(value) if key in ("starts", "draws") else float(value)
     files = sorted(CAPTURES.glob("*.pkl"))
