@@ -11,7 +11,7 @@ and replays the branches' reach and their twigs on every capture.
 
 A true twig counts if at least 10 of its points were scanned and one lies
 within 15 cm of its traced branch's axis (as far as the branch was
-followed); it is found if 3 of the points a twig line takes are its own.
+followed, and on over its thin end: ``slicing.with_thin_end``); it is found if 3 of the points a twig line takes are its own.
 Per age the table gives the twigs found, how far along them the lines
 reach (summed over the found ones), how many lines were taken, and the
 share of the lines' points that are their branch's tree's (the rest are
@@ -22,6 +22,8 @@ On 2 cores a plot captures in about a minute and replays in one to two::
     python benches/twig_replay.py capture rubber-10y 1 3    # plots (preset, seeds)
     python benches/twig_replay.py replay                    # every capture, the defaults
     python benches/twig_replay.py replay min_cover=0.7 max_gap=0.1   # other twig_lines settings
+    python benches/twig_replay.py replay over_thin_end=1   # over the branches' thin ends too
+    python benches/twig_replay.py replay over_thin_end=1 clearance=0.3
 """
 
 from __future__ import annotations
@@ -51,7 +53,7 @@ def capture(preset: str, seed: int) -> Path:
     """Runs one simulated plot up to its branch reach and keeps that
     stage's input, with each point's true tree, first-order branch and part."""
     import vdt
-    from vdt import pipeline
+    from vdt import pipeline, slicing
     from vdt.synthetic import plot
 
     got: dict[str, Any] = {}
@@ -103,30 +105,21 @@ def capture(preset: str, seed: int) -> Path:
 
 def replay(path: Path, **options: Any) -> Counter:
     """The captured branches followed on as the pipeline follows them, their
-    twigs found (``slicing.twig_lines(**options)``) and scored."""
+    twigs found as the pipeline finds them (``pipeline._twigs(**options)``) and scored."""
     from scipy.spatial import cKDTree
-    from vdt import slicing
+    from vdt import pipeline, slicing
 
     with open(path, "rb") as f:
         c = pickle.load(f)
     xyz, free, tree, part, first_of = c["xyz"], c["free"], c["tree"], c["part"], c["first_of"]
     kd = cKDTree(xyz[free])
     t0 = time.perf_counter()
-    pieces: dict[tuple[int, int], list[np.ndarray]] = {}
-    for m, members in zip(c["jobs_meta"], c["slice_members"]):
-        if m["kind"] == "branch":
-            pieces.setdefault((m["tree_id"], m["branch_id"]), []).append(members)
-    axes, radii = [], []
-    for b in c["branch_rows"]:  # as pipeline._traced_reach does
-        more = slicing.follow_on(kd, b["traced"], step=c["branch_step"], thickness=c["thickness"])
-        more_axis, more_radii = slicing.axis_and_radii(more)
-        axes.append(np.vstack([b["traced"].axis, more_axis]))
-        radii.append(np.maximum(np.r_[slicing.axis_and_radii(b["traced"].slices)[1], more_radii], 0.005))
-        pieces.setdefault((b["tree_id"], b["branch_id"]), []).extend(free[sl.index[p]] for sl, p in more)
-    passing = slicing.passing_traces(axes, [b["tree_id"] for b in c["branch_rows"]])
+    first = (None, None, c["jobs_meta"], c["slice_members"], c["branch_rows"])
+    pieces, axes, radii, passing = pipeline._followed_branches(first, kd, free, c["branch_step"], c["thickness"])
     tot: Counter = Counter()
-    for k, (b, axis, r) in enumerate(zip(c["branch_rows"], axes, radii)):
-        if passing[k]:
+    twigs = pipeline._twigs(kd, c["branch_rows"], axes, radii, passing, c["seed"], **options)
+    for b, axis, r, found in zip(c["branch_rows"], axes, radii, twigs):
+        if found is None:
             continue
         own = np.concatenate(pieces[(b["tree_id"], b["branch_id"])])
         labelled = c["branch"][own] > 0
@@ -134,7 +127,6 @@ def replay(path: Path, **options: Any) -> Counter:
             continue
         pairs, counts = np.unique(np.c_[tree[own][labelled], c["branch"][own][labelled]], axis=0, return_counts=True)
         true_tree, true_branch = (int(v) for v in pairs[counts.argmax()])
-        found = slicing.twig_lines(kd, axis, r, seed=(c["seed"], k), **options)
         tot["lines"] += len(found)
         reach: dict[int, float] = {}
         for t in found:
@@ -145,7 +137,7 @@ def replay(path: Path, **options: Any) -> Counter:
             for p, n in Counter(part[mine].tolist()).items():
                 if n >= 3:
                     reach[p] = max(reach.get(p, 0.0), t.length)
-        on_axis = cKDTree(axis)
+        on_axis = cKDTree(slicing.with_thin_end(kd, axis, r)[0])  # the same twigs, either way
         of_tree = tree == true_tree
         for p, first in first_of[true_tree].items():
             if first != true_branch or p in (true_branch, 0) or p < 0:
@@ -173,7 +165,7 @@ def main() -> None:
     options = {}
     for a in args:
         key, _, value = a.partition("=")
-        options[key] = int(value) if key in ("starts", "draws") else float(value)
+        options[key] = int(value) if key in ("starts", "draws", "over_thin_end") else float(value)
     files = sorted(CAPTURES.glob("*.pkl"))
     if not files:
         raise SystemExit(f"no captures in {CAPTURES}: run `python benches/twig_replay.py capture rubber-10y 1` first")

@@ -1085,3 +1085,48 @@ def test_twig_lines_find_a_sparsely_scanned_twig_and_follow_it_past_a_leaf_gap()
     assert set(t.points.tolist()) <= set(range(len(branch), len(pts)))  # the twig's points only
     strict = slicing.twig_lines(pts, axis, radii, seed=0, min_cover=0.7, max_gap=0.1)
     assert not strict or max(float((x.start - [1.5, 0, 0]) @ d) + x.length for x in strict) < 0.5
+
+
+def _branch_with_a_thin_end(rng):
+    """A branch 6 cm thick ringed to 1 m, its thin end tapering on to 1 cm
+    at 1.8 m, and a twig leaving that at 1.4 m, 45 degrees out; the axis and
+    radii as far as rings were found (to 1 m). The twig's rows are last."""
+    s, a = rng.uniform(0, 1.0, 8000), rng.uniform(0, 2 * np.pi, 8000)
+    branch = np.c_[s, 0.03 * np.cos(a), 0.03 * np.sin(a)]
+    x, a = rng.uniform(1.0, 1.8, 800), rng.uniform(0, 2 * np.pi, 800)
+    r = 0.03 - 0.025 * (x - 1.0) / 0.8
+    thin = np.c_[x, r * np.cos(a), r * np.sin(a)]
+    d = np.array([1.0, 1.0, 0.0]) / np.sqrt(2)
+    twig = np.array([1.4, 0.0, 0.0]) + np.outer(rng.uniform(0.02, 0.5, 200), d)
+    pts = np.vstack([branch, thin, twig])
+    pts += rng.normal(0, 0.002, pts.shape)
+    return pts, np.c_[np.arange(0.0, 1.01, 0.25), np.zeros(5), np.zeros(5)], np.full(5, 0.03), d
+
+
+def test_with_thin_end_carries_the_axis_to_where_the_points_end_and_tapers_it():
+    pts, axis, radii, _ = _branch_with_a_thin_end(np.random.default_rng(6))
+    reach = slicing.thin_end(pts, axis)
+    assert reach == pytest.approx(0.8, abs=0.05)  # the thin end runs on to 1.8 m
+    a, r = slicing.with_thin_end(pts, axis, radii)
+    assert np.array_equal(a[:5], axis) and np.array_equal(r[:5], radii)  # the rings' part as it was
+    assert np.allclose(np.diff(a[4:, 0]), 0.1) and np.allclose(a[5:, 1:], 0.0)  # on along the last direction
+    assert 1.0 + reach - 0.1 < a[-1, 0] <= 1.0 + reach
+    assert np.all(np.diff(r[4:]) < 0) and r[-1] == pytest.approx(0.005)
+    # a bare end: nothing past the last ring, nothing added
+    bare = pts[pts[:, 0] < 1.0]
+    a, r = slicing.with_thin_end(bare, axis, radii)
+    assert np.array_equal(a, axis) and np.array_equal(r, radii)
+    with pytest.raises(ValueError, match="5 axis points but 4 radii"):
+        slicing.with_thin_end(pts, axis, radii[:4])
+
+
+def test_twig_lines_over_the_thin_end_find_the_twig_past_the_last_ring():
+    pts, axis, radii, d = _branch_with_a_thin_end(np.random.default_rng(6))
+    assert slicing.twig_lines(pts, axis, radii, seed=0) == []  # past the rings' axis: not looked for
+    found = slicing.twig_lines(pts, *slicing.with_thin_end(pts, axis, radii), seed=0)
+    assert len(found) == 1
+    t = found[0]
+    assert np.degrees(np.arccos(np.clip(t.direction @ d, -1, 1))) < 6.0
+    twig_rows = np.arange(len(pts) - 200, len(pts))
+    assert np.isin(t.points, twig_rows).mean() > 0.9 and np.isin(twig_rows, t.points).mean() > 0.7
+    assert float((t.start - [1.4, 0, 0]) @ d) + t.length == pytest.approx(0.5, abs=0.05)

@@ -732,35 +732,19 @@ def _traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.
     the neighbour the stem and the leaves round its top.
 
     The twigs are those of the branches not passing another tree's stem
-    (:func:`vdt.slicing.passing_traces`), each branch with its own draws
-    (``seed`` and its place in ``first``). They are no seeds: their paths
+    (:func:`vdt.slicing.passing_traces`), along their followed part
+    (:func:`_twigs`). They are no seeds: their paths
     would open on past them, into a neighbour's top (see
     ``benches/RESULTS.md``, "Twigs claim the leaves round them")."""
-    _, _, jobs_meta, slice_members, branch_rows = first
-    pieces: dict[tuple[int, int], list[npt.NDArray[np.intp]]] = {}
-    for m, members in zip(jobs_meta, slice_members):
-        if m["kind"] == "branch":
-            pieces.setdefault((m["tree_id"], m["branch_id"]), []).append(members)
+    _, _, jobs_meta, _, branch_rows = first
     kd = cKDTree(xyz[free])
-    axes, radii = [], []
-    for b in branch_rows:
-        more = slicing.follow_on(kd, b["traced"], step=branch_step, thickness=thickness)
-        more_axis, more_radii = slicing.axis_and_radii(more)
-        axis = np.vstack([b["traced"].axis, more_axis])
-        got = pieces.setdefault((b["tree_id"], b["branch_id"]), [])
-        got.extend(free[sl.index[piece]] for sl, piece in more)
-        got.append(free[slicing.tip_points(kd, axis)])
-        axes.append(axis)
-        radii.append(np.maximum(np.r_[slicing.axis_and_radii(b["traced"].slices)[1], more_radii], 0.005))
+    pieces, axes, radii, passing = _followed_branches(first, kd, free, branch_step, thickness)
     known: dict[int, list[npt.NDArray[np.intp]]] = {}
     twigs: dict[int, list[npt.NDArray[np.intp]]] = {}
-    passing = slicing.passing_traces(axes, [b["tree_id"] for b in branch_rows])
-    for k, (b, axis, r) in enumerate(zip(branch_rows, axes, radii)):
-        if passing[k]:
+    for b, found in zip(branch_rows, _twigs(kd, branch_rows, axes, radii, passing, seed)):
+        if found is None:
             continue
         known.setdefault(b["tree_id"], []).extend(pieces.get((b["tree_id"], b["branch_id"]), []))
-        # each branch's own draws: its twigs do not hang on the branches before it
-        found = slicing.twig_lines(kd, axis, r, seed=(seed, k))
         twigs.setdefault(b["tree_id"], []).extend(free[t.points] for t in found)
     nodes: dict[int, list[tuple[float, FloatArray, float]]] = {}
     for m in jobs_meta:
@@ -772,6 +756,75 @@ def _traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.
             known.setdefault(tree_id, []).append(free[top])
     return ({t: np.unique(np.concatenate(v)) for t, v in known.items() if v},
             {t: np.unique(np.concatenate(v)) for t, v in twigs.items() if v})
+
+
+def _followed_branches(first: tuple[Any, ...], kd: cKDTree, free: npt.NDArray[np.intp], branch_step: float,
+                       thickness: float) -> tuple[dict[tuple[int, int], list[npt.NDArray[np.intp]]],
+                                                  list[FloatArray], list[FloatArray], npt.NDArray[np.bool_]]:
+    """The traced branches of ``first`` (a :func:`_slice_trees` with branch
+    tracing) followed on through the plot's points ``kd`` (of the rows
+    ``free`` of the pipeline's points): each branch's points by (tree id,
+    branch id), rows of the pipeline's points (its slices' pieces, the
+    pieces followed on, :func:`vdt.slicing.follow_on`, and the thin end,
+    :func:`vdt.slicing.tip_points`); per branch of ``first``, its axis
+    (``(k, 3)``, m, base first) and radii (m, 5 mm at least) as far as it
+    was followed; and whether it passes another tree's stem
+    (:func:`vdt.slicing.passing_traces`). ``benches/twig_replay.py``
+    replays this on captured plots, so the bench follows what the pipeline
+    follows."""
+    _, _, jobs_meta, slice_members, branch_rows = first
+    pieces: dict[tuple[int, int], list[npt.NDArray[np.intp]]] = {}
+    for m, members in zip(jobs_meta, slice_members):
+        if m["kind"] == "branch":
+            pieces.setdefault((m["tree_id"], m["branch_id"]), []).append(members)
+    axes, radii = [], []
+    for b in branch_rows:
+        more = slicing.follow_on(kd, b["traced"], step=branch_step, thickness=thickness)
+        more_axis, more_radii = slicing.axis_and_radii(more)
+        axis = np.vstack([b["traced"].axis, more_axis])
+        got = pieces.setdefault((b["tree_id"], b["branch_id"]), [])
+        got.extend(free[sl.index[piece]] for sl, piece in more)
+        got.append(free[slicing.tip_points(kd, axis)])
+        axes.append(axis)
+        radii.append(np.maximum(np.r_[slicing.axis_and_radii(b["traced"].slices)[1], more_radii], 0.005))
+    passing = slicing.passing_traces(axes, [b["tree_id"] for b in branch_rows])
+    return pieces, axes, radii, passing
+
+
+def _twigs(kd: cKDTree, branch_rows: list[dict[str, Any]], axes: list[FloatArray], radii: list[FloatArray],
+           passing: npt.NDArray[np.bool_], seed: int, *, over_thin_end: bool = False,
+           clearance: float = 0.5, **options: Any) -> list[list[slicing.Twig] | None]:
+    """Each followed branch's twigs (:func:`vdt.slicing.twig_lines` with
+    ``options``) among the plot's points ``kd``, None for a branch passing
+    another tree's stem; ``axes``, ``radii`` and ``passing`` as
+    :func:`_followed_branches` gives them. Each branch has its own draws
+    (``seed`` and its place in ``branch_rows``), so its twigs do not hang
+    on the branches before it.
+
+    With ``over_thin_end`` they are looked for over its thin end past its
+    last ring too (:func:`vdt.slicing.with_thin_end`), as far as it keeps
+    ``clearance`` (m) from the other trees' followed branches. That finds
+    more twigs (on five captured plots 84 / 85 / 81 -> 95 / 89 / 87 % of
+    those along the followed branch and its thin end, 5 / 10 / 20 years,
+    ``benches/twig_replay.py``), but moves as many crown sides too far
+    into a neighbour as it brings out to their true reach, so it is off
+    (``benches/RESULTS.md``, "Twigs over the thin end")."""
+    owners = np.array([b["tree_id"] for b in branch_rows])
+    dense = [slicing._densified(a)[0] for a in axes]
+    others: dict[int, cKDTree] = {}
+    out: list[list[slicing.Twig] | None] = []
+    for k, (b, axis, r) in enumerate(zip(branch_rows, axes, radii)):
+        if passing[k]:
+            out.append(None)
+            continue
+        if over_thin_end:
+            tree_id = b["tree_id"]
+            if tree_id not in others:
+                theirs = [d for d, o, p in zip(dense, owners, passing) if o != tree_id and not p]
+                others[tree_id] = cKDTree(np.vstack(theirs) if theirs else np.zeros((0, 3)))
+            axis, r = slicing.with_thin_end(kd, axis, r, avoid=others[tree_id], clearance=clearance)
+        out.append(slicing.twig_lines(kd, axis, r, seed=(seed, k), **options))
+    return out
 
 
 #: How far (m) above the last ring of a stem, and how far round its line,

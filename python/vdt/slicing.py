@@ -1523,11 +1523,7 @@ def trace_branches(
         # and it left the stem where that line meets the stem's axis: the
         # slices' arc lengths run from the seed's origin, the length from this
         origin, s0 = _back_to_stem(found.centre, leaving, centres)
-        end, last = axis[-1], axis[-1] - axis[-3:][0]  # the line of the last three centres
-        ahead = 0.0
-        if np.linalg.norm(last) > 0:
-            ahead = extent_along(kd, end, last, max_gap=TIP_GAP)
-            ahead = max(ahead - TIP_SPREAD_SHARE * tip_spread(kd, end, last, ahead), 0.0)
+        ahead = thin_end(kd, axis)
         length = float(tracked[-1][0].s - found.s0 + s0 + max(ahead, 0.5 * th))
         out.append(TracedBranch(found, leaving, origin, tracked, th, axis, angle, length))
     return out
@@ -1609,6 +1605,99 @@ def tip_points(xyz: Any, axis: npt.ArrayLike, *, radius: float = 0.05,
     if length <= 0:
         return np.zeros(0, np.intp)
     return np.sort(_near_line(tree, end, d, 0.0, length, radius)[0])
+
+
+def thin_end(xyz: Any, axis: npt.ArrayLike) -> float:
+    """How far (m) a traced branch's thin end reaches past its last ring.
+
+    Along the line of its last three centres the points go on
+    (:func:`extent_along`, across gaps of :data:`TIP_GAP` at most); the
+    leaves round the wood's end scatter past it, so half their sideways
+    spread is taken off (:func:`tip_spread`, :data:`TIP_SPREAD_SHARE`).
+    :func:`trace_branches` adds this to a branch's length.
+
+    Args:
+        xyz: Points ``(n, 3)`` (m), or a :class:`scipy.spatial.cKDTree` of them.
+        axis: The branch's centres ``(k, 3)`` (m), base first.
+
+    Returns:
+        The distance (m) from the last centre, 0.0 with fewer than two centres.
+
+    Example:
+        >>> import numpy as np
+        >>> x = np.arange(0.0, 1.31, 0.02)  # a bare twig to 1.3 m
+        >>> twig = np.c_[x, np.zeros_like(x), np.zeros_like(x)]
+        >>> axis = np.c_[[0.5, 0.75, 1.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]  # its rings end at 1 m
+        >>> round(thin_end(twig, axis), 2)
+        0.3
+    """
+    tree = _as_tree(xyz)
+    a = np.asarray(axis, dtype=float).reshape(-1, 3)
+    if len(a) < 2:
+        return 0.0
+    end, last = a[-1], a[-1] - a[-3:][0]  # the line of the last three centres
+    if not np.linalg.norm(last) > 0:
+        return 0.0
+    ahead = extent_along(tree, end, last, max_gap=TIP_GAP)
+    return max(ahead - TIP_SPREAD_SHARE * tip_spread(tree, end, last, ahead), 0.0)
+
+
+def with_thin_end(xyz: Any, axis: npt.ArrayLike, radii: npt.ArrayLike, *, step: float = 0.1,
+                  min_radius: float = 0.005, avoid: Any = None, clearance: float = 0.3,
+                  ) -> tuple[FloatArray, FloatArray]:
+    """A traced branch's axis and radii carried on over its thin end.
+
+    Past its last ring a branch goes on as a line of points
+    (:func:`thin_end`), its twigs too; :func:`twig_lines` looks for them
+    only along the axis it is given. This adds centres every ``step``
+    metres along the last direction as far as the thin end reaches, the
+    radius tapering from the last ring's to ``min_radius`` at its tip,
+    and stops before the first centre within ``clearance`` of a point of
+    ``avoid``: where the line runs into another tree's traced branch, the
+    points on it and the twigs round it are as likely that tree's.
+
+    Args:
+        xyz: Points ``(n, 3)`` (m), or a :class:`scipy.spatial.cKDTree` of them.
+        axis: The branch's centres ``(k, 3)`` (m), base first.
+        radii: Its radius there ``(k,)`` (m).
+        step, min_radius: Lengths in metres.
+        avoid: Points ``(m, 3)`` (m) the added centres keep ``clearance``
+            (m) from, or a :class:`scipy.spatial.cKDTree` of them; None
+            for none.
+
+    Returns:
+        The axis ``(k + j, 3)`` and radii ``(k + j,)`` (m); as given where
+        the thin end is shorter than ``step``.
+
+    Example:
+        >>> import numpy as np
+        >>> x = np.arange(0.0, 1.31, 0.02)  # a bare twig to 1.3 m
+        >>> twig = np.c_[x, np.zeros_like(x), np.zeros_like(x)]
+        >>> axis = np.c_[[0.5, 0.75, 1.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
+        >>> a, r = with_thin_end(twig, axis, [0.02, 0.02, 0.02])
+        >>> np.round(a[:, 0], 1).tolist(), np.round(r * 1000).tolist()  # centres (m), radii (mm)
+        ([0.5, 0.8, 1.0, 1.1, 1.2, 1.3], [20.0, 20.0, 20.0, 15.0, 10.0, 5.0])
+        >>> other = [[1.55, 0.1, 0.0]]  # another tree's branch, 0.25 m past the tip
+        >>> np.round(with_thin_end(twig, axis, [0.02] * 3, avoid=other)[0][:, 0], 1).tolist()
+        [0.5, 0.8, 1.0, 1.1, 1.2]
+    """
+    _positive(step=step, min_radius=min_radius, clearance=clearance)
+    a = np.asarray(axis, dtype=float).reshape(-1, 3)
+    r = np.asarray(radii, dtype=float).ravel()
+    if len(r) != len(a):
+        raise ValueError(f"{len(a)} axis points but {len(r)} radii")
+    ahead = thin_end(xyz, a)
+    if ahead < step:
+        return a, r
+    d = (a[-1] - a[-3:][0]) / np.linalg.norm(a[-1] - a[-3:][0])
+    s = np.arange(1, int(np.floor(ahead / step + 1e-9)) + 1) * step
+    taper = r[-1] + (min_radius - r[-1]) * s / s[-1]
+    more = a[-1] + s[:, None] * d
+    if avoid is not None:
+        near = _as_tree(avoid).query(more, distance_upper_bound=clearance)[0] < clearance
+        if near.any():
+            more, taper = more[:near.argmax()], taper[:near.argmax()]
+    return np.vstack([a, more]), np.r_[r, np.maximum(taper, min_radius)]
 
 
 #: Where a twig's lines are drawn from and through (:func:`twig_lines`):
