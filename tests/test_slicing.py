@@ -1112,6 +1112,11 @@ def test_with_thin_end_carries_the_axis_to_where_the_points_end_and_tapers_it():
     assert np.allclose(np.diff(a[4:, 0]), 0.1) and np.allclose(a[5:, 1:], 0.0)  # on along the last direction
     assert 1.0 + reach - 0.1 < a[-1, 0] <= 1.0 + reach
     assert np.all(np.diff(r[4:]) < 0) and r[-1] == pytest.approx(0.005)
+    # another tree's branch across the line 0.5 m past the last ring: the
+    # centres stop short of it by the clearance
+    across = np.c_[np.full(11, 1.5), np.linspace(-0.5, 0.5, 11), np.zeros(11)]
+    a, _ = slicing.with_thin_end(pts, axis, radii, avoid=across, clearance=0.25)
+    assert len(a) > 5 and a[-1, 0] == pytest.approx(1.2)
     # a bare end: nothing past the last ring, nothing added
     bare = pts[pts[:, 0] < 1.0]
     a, r = slicing.with_thin_end(bare, axis, radii)

@@ -809,9 +809,9 @@ def _twigs(kd: cKDTree, branch_rows: list[dict[str, Any]], axes: list[FloatArray
     ``benches/twig_replay.py``), but moves as many crown sides too far
     into a neighbour as it brings out to their true reach, so it is off
     (``benches/RESULTS.md``, "Twigs over the thin end")."""
-    owners = np.array([b["tree_id"] for b in branch_rows])
-    dense = [slicing._densified(a)[0] for a in axes]
-    others: dict[int, cKDTree] = {}
+    owners = [b["tree_id"] for b in branch_rows]
+    dense = [slicing._densified(a)[0] for a in axes] if over_thin_end else []
+    others: dict[int, cKDTree] = {}  # by tree: the other trees' followed branches
     out: list[list[slicing.Twig] | None] = []
     for k, (b, axis, r) in enumerate(zip(branch_rows, axes, radii)):
         if passing[k]:
