@@ -116,6 +116,12 @@ def replay(path: Path, **options: Any) -> Counter:
     t0 = time.perf_counter()
     first = (None, None, c["jobs_meta"], c["slice_members"], c["branch_rows"])
     pieces, axes, radii, passing = pipeline._followed_branches(first, kd, free, c["branch_step"], c["thickness"])
+    # each true tree's parts' points, grouped once rather than read off the
+    # whole plot for every twig
+    key = np.unique(np.c_[tree, part], axis=0, return_inverse=True)
+    order = np.argsort(key[1].ravel(), kind="stable")
+    groups = np.split(order, np.cumsum(np.bincount(key[1].ravel()))[:-1])
+    points_of = {(int(t), int(p)): xyz[g] for (t, p), g in zip(key[0], groups)}
     tot: Counter = Counter()
     twigs = pipeline._twigs(kd, c["branch_rows"], axes, radii, passing, c["seed"], **options)
     for b, axis, r, found in zip(c["branch_rows"], axes, radii, twigs):
@@ -138,11 +144,10 @@ def replay(path: Path, **options: Any) -> Counter:
                 if n >= 3:
                     reach[p] = max(reach.get(p, 0.0), t.length)
         on_axis = cKDTree(slicing.with_thin_end(kd, axis, r)[0])  # the same twigs, either way
-        of_tree = tree == true_tree
-        for p, first in first_of[true_tree].items():
-            if first != true_branch or p in (true_branch, 0) or p < 0:
+        for p, first_order in first_of[true_tree].items():
+            if first_order != true_branch or p in (true_branch, 0) or p < 0:
                 continue
-            pts = xyz[of_tree & (part == p)]
+            pts = points_of.get((true_tree, p), np.zeros((0, 3)))
             if len(pts) < 10:
                 continue
             d = on_axis.query(pts)[0]

@@ -1594,13 +1594,10 @@ def tip_points(xyz: Any, axis: npt.ArrayLike, *, radius: float = 0.05,
     """
     _positive(radius=radius, max_length=max_length)
     tree = _as_tree(xyz)
-    a = np.asarray(axis, dtype=float).reshape(-1, 3)
-    if len(a) < 2:
+    line = _end_line(axis)
+    if line is None:
         return np.zeros(0, np.intp)
-    end, d = a[-1], a[-1] - a[-3:][0]
-    if not np.linalg.norm(d) > 0:
-        return np.zeros(0, np.intp)
-    d = d / np.linalg.norm(d)
+    end, d = line
     length = extent_along(tree, end, d, max_length=max_length)
     if length <= 0:
         return np.zeros(0, np.intp)
@@ -1632,14 +1629,24 @@ def thin_end(xyz: Any, axis: npt.ArrayLike) -> float:
         0.3
     """
     tree = _as_tree(xyz)
-    a = np.asarray(axis, dtype=float).reshape(-1, 3)
-    if len(a) < 2:
+    line = _end_line(axis)
+    if line is None:
         return 0.0
-    end, last = a[-1], a[-1] - a[-3:][0]  # the line of the last three centres
-    if not np.linalg.norm(last) > 0:
-        return 0.0
+    end, last = line
     ahead = extent_along(tree, end, last, max_gap=TIP_GAP)
     return max(ahead - TIP_SPREAD_SHARE * tip_spread(tree, end, last, ahead), 0.0)
+
+
+def _end_line(axis: npt.ArrayLike) -> tuple[FloatArray, FloatArray] | None:
+    """A branch's line past its last ring: its last centre and the unit
+    direction of its last three centres (``axis``: ``(k, 3)``, base
+    first); None with fewer than two centres or none apart."""
+    a = np.asarray(axis, dtype=float).reshape(-1, 3)
+    if len(a) < 2:
+        return None
+    d = a[-1] - a[-3:][0]
+    n = float(np.linalg.norm(d))
+    return (a[-1], d / n) if n > 0 else None
 
 
 def with_thin_end(xyz: Any, axis: npt.ArrayLike, radii: npt.ArrayLike, *, step: float = 0.1,
@@ -1689,10 +1696,10 @@ def with_thin_end(xyz: Any, axis: npt.ArrayLike, radii: npt.ArrayLike, *, step: 
     ahead = thin_end(xyz, a)
     if ahead < step:
         return a, r
-    d = (a[-1] - a[-3:][0]) / np.linalg.norm(a[-1] - a[-3:][0])
+    end, d = _end_line(a)  # there is a line: the thin end reaches along it
     s = np.arange(1, int(np.floor(ahead / step + 1e-9)) + 1) * step
     taper = r[-1] + (min_radius - r[-1]) * s / s[-1]
-    more = a[-1] + s[:, None] * d
+    more = end + s[:, None] * d
     if avoid is not None:
         near = _as_tree(avoid).query(more, distance_upper_bound=clearance)[0] < clearance
         if near.any():
