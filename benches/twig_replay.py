@@ -123,7 +123,8 @@ def replay(path: Path, **options: Any) -> Counter:
     groups = np.split(order, np.cumsum(np.bincount(key[1].ravel()))[:-1])
     points_of = {(int(t), int(p)): xyz[g] for (t, p), g in zip(key[0], groups)}
     tot: Counter = Counter()
-    twigs = pipeline._twigs(kd, c["branch_rows"], axes, radii, passing, c["seed"], **options)
+    twigs = pipeline._twigs(kd, c["branch_rows"], axes, radii, passing, c["seed"],
+                            stems=pipeline._stem_nodes(c["jobs_meta"]), **options)
     for b, axis, r, found in zip(c["branch_rows"], axes, radii, twigs):
         if found is None:
             continue

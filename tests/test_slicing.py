@@ -1135,3 +1135,26 @@ def test_twig_lines_over_the_thin_end_find_the_twig_past_the_last_ring():
     twig_rows = np.arange(len(pts) - 200, len(pts))
     assert np.isin(t.points, twig_rows).mean() > 0.9 and np.isin(twig_rows, t.points).mean() > 0.7
     assert float((t.start - [1.4, 0, 0]) @ d) + t.length == pytest.approx(0.5, abs=0.05)
+
+
+def test_twigs_over_the_thin_end_keep_clear_of_another_trees_stem():
+    from scipy.spatial import cKDTree
+    from vdt import pipeline
+
+    pts, axis, radii, _ = _branch_with_a_thin_end(np.random.default_rng(6))
+    kd = cKDTree(pts)
+
+    def twigs(stems, **kw):
+        return pipeline._twigs(kd, [{"tree_id": 1}], [axis], [radii], np.array([False]), 0,
+                               over_thin_end=True, stems=stems, **kw)[0]
+
+    def stem(x, y):  # a vertical stem's sections: arc length, centre, radius
+        return [(z + 1.0, np.array([x, y, z]), 0.05) for z in np.linspace(-1.0, 1.0, 5)]
+
+    far = {1: stem(-1.0, 0.0), 2: stem(5.0, 5.0)}
+    assert len(twigs(far)) == 1  # the twig past the last ring (its tip at about 1.75, 0.35)
+    near = {1: stem(-1.0, 0.0), 2: stem(1.9, 0.6)}  # another tree's stem 0.3 m off its tip
+    assert twigs(near) == []
+    assert len(twigs(near, stem_clearance=0.2)) == 1
+    assert len(twigs({1: near[1]})) == 1  # its own stem does not count
+    assert len(twigs(None)) == 1  # no stems given: no test

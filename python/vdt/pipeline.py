@@ -28,6 +28,7 @@ import os
 import platform
 import sys
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
@@ -739,23 +740,30 @@ def _traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.
     _, _, jobs_meta, _, branch_rows = first
     kd = cKDTree(xyz[free])
     pieces, axes, radii, passing = _followed_branches(first, kd, free, branch_step, thickness)
+    nodes = _stem_nodes(jobs_meta)
     known: dict[int, list[npt.NDArray[np.intp]]] = {}
     twigs: dict[int, list[npt.NDArray[np.intp]]] = {}
-    for b, found in zip(branch_rows, _twigs(kd, branch_rows, axes, radii, passing, seed)):
+    for b, found in zip(branch_rows, _twigs(kd, branch_rows, axes, radii, passing, seed, stems=nodes)):
         if found is None:
             continue
         known.setdefault(b["tree_id"], []).extend(pieces.get((b["tree_id"], b["branch_id"]), []))
         twigs.setdefault(b["tree_id"], []).extend(free[t.points] for t in found)
-    nodes: dict[int, list[tuple[float, FloatArray, float]]] = {}
-    for m in jobs_meta:
-        if m["kind"] == "stem":
-            nodes.setdefault(m["tree_id"], []).append((m["s"], *m["axis_node"]))
     for tree_id, stem_nodes in nodes.items():
-        top = _stem_top(kd, sorted(stem_nodes, key=lambda n: n[0]), stem_step, thickness, max_thickness)
+        top = _stem_top(kd, stem_nodes, stem_step, thickness, max_thickness)
         if len(top):
             known.setdefault(tree_id, []).append(free[top])
     return ({t: np.unique(np.concatenate(v)) for t, v in known.items() if v},
             {t: np.unique(np.concatenate(v)) for t, v in twigs.items() if v})
+
+
+def _stem_nodes(jobs_meta: list[dict[str, Any]]) -> dict[int, list[tuple[float, FloatArray, float]]]:
+    """Each tree's stem sections in ``jobs_meta`` (a :func:`_slice_trees`'s)
+    as (arc length, centre, radius), lowest first, by tree id."""
+    nodes: dict[int, list[tuple[float, FloatArray, float]]] = {}
+    for m in jobs_meta:
+        if m["kind"] == "stem":
+            nodes.setdefault(m["tree_id"], []).append((m["s"], *m["axis_node"]))
+    return {t: sorted(n, key=lambda node: node[0]) for t, n in nodes.items()}
 
 
 def _followed_branches(first: tuple[Any, ...], kd: cKDTree, free: npt.NDArray[np.intp], branch_step: float,
@@ -791,9 +799,15 @@ def _followed_branches(first: tuple[Any, ...], kd: cKDTree, free: npt.NDArray[np
     return pieces, axes, radii, passing
 
 
+#: How near (m, across) another tree's stem a twig found over a branch's
+#: thin end may come (:func:`_twigs`).
+STEM_CLEARANCE = 0.8
+
+
 def _twigs(kd: cKDTree, branch_rows: list[dict[str, Any]], axes: list[FloatArray], radii: list[FloatArray],
            passing: npt.NDArray[np.bool_], seed: int, *, over_thin_end: bool = False,
-           clearance: float = 0.5, **options: Any) -> list[list[slicing.Twig] | None]:
+           clearance: float = 0.5, stems: Mapping[int, list[tuple[float, FloatArray, float]]] | None = None,
+           stem_clearance: float = STEM_CLEARANCE, **options: Any) -> list[list[slicing.Twig] | None]:
     """Each followed branch's twigs (:func:`vdt.slicing.twig_lines` with
     ``options``) among the plot's points ``kd``, None for a branch passing
     another tree's stem; ``axes``, ``radii`` and ``passing`` as
@@ -808,7 +822,13 @@ def _twigs(kd: cKDTree, branch_rows: list[dict[str, Any]], axes: list[FloatArray
     those along the followed branch and its thin end, 5 / 10 / 20 years,
     ``benches/twig_replay.py``), but moves as many crown sides too far
     into a neighbour as it brings out to their true reach, so it is off
-    (``benches/RESULTS.md``, "Twigs over the thin end")."""
+    (``benches/RESULTS.md``, "Twigs over the thin end"). Given the trees'
+    ``stems`` (:func:`_stem_nodes`, by tree id), a twig leaving the thin
+    end is dropped if it comes within ``stem_clearance`` (m, across) of
+    another tree's stem: a thin end whose twigs take mostly a neighbour's
+    points has run into that neighbour's crown, and its new points come a
+    median 0.55 m across from the neighbour's stem, against 1.28 m where
+    they are mostly the tree's own (five captured plots, 309 thin ends)."""
     owners = [b["tree_id"] for b in branch_rows]
     dense = [slicing._densified(a)[0] for a in axes] if over_thin_end else []
     others: dict[int, cKDTree] = {}  # by tree: the other trees' followed branches
@@ -822,9 +842,33 @@ def _twigs(kd: cKDTree, branch_rows: list[dict[str, Any]], axes: list[FloatArray
             if tree_id not in others:
                 theirs = [d for d, o, p in zip(dense, owners, passing) if o != tree_id and not p]
                 others[tree_id] = cKDTree(np.vstack(theirs) if theirs else np.zeros((0, 3)))
+            followed_end = axis[-1]
             axis, r = slicing.with_thin_end(kd, axis, r, avoid=others[tree_id], clearance=clearance)
-        out.append(slicing.twig_lines(kd, axis, r, seed=(seed, k), **options))
+        found = slicing.twig_lines(kd, axis, r, seed=(seed, k), **options)
+        if over_thin_end and stems is not None and len(axis) > len(axes[k]):
+            beyond = axis[-1] - followed_end
+            beyond /= np.linalg.norm(beyond)
+            others_stems = [np.array([c for _, c, _ in n]).reshape(-1, 3) for t, n in stems.items()
+                            if t != b["tree_id"]]
+            found = [t for t in found if (t.start - followed_end) @ beyond <= 0
+                     or not _near_a_stem(kd.data[t.points], others_stems, stem_clearance)]
+        out.append(found)
     return out
+
+
+def _near_a_stem(p: FloatArray, stems: list[FloatArray], clearance: float) -> bool:
+    """Whether any of the points ``p`` (``(n, 3)``, m) lies within
+    ``clearance`` (m) across of one of the ``stems`` (each its centres
+    ``(k, 3)``, lowest first), at the point's height: the stem's centre
+    there, or its lowest or highest one beyond its ends."""
+    for c in stems:
+        if not len(c) or not len(p):
+            continue
+        x = np.interp(p[:, 2], c[:, 2], c[:, 0])
+        y = np.interp(p[:, 2], c[:, 2], c[:, 1])
+        if (np.hypot(p[:, 0] - x, p[:, 1] - y) < clearance).any():
+            return True
+    return False
 
 
 #: How far (m) above the last ring of a stem, and how far round its line,
