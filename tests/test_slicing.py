@@ -1158,3 +1158,9 @@ def test_twigs_over_the_thin_end_keep_clear_of_another_trees_stem():
     assert len(twigs(near, stem_clearance=0.2)) == 1
     assert len(twigs({1: near[1]})) == 1  # its own stem does not count
     assert len(twigs(None)) == 1  # no stems given: no test
+    # followed as far as 1.5 m, the twig leaves the followed part: no test
+    longer = np.c_[np.arange(0.0, 1.51, 0.25), np.zeros(7), np.zeros(7)]
+    radii = np.r_[np.full(5, 0.03), 0.02, 0.015]
+    kept = pipeline._twigs(kd, [{"tree_id": 1}], [longer], [radii], np.array([False]), 0,
+                           over_thin_end=True, stems=near)[0]
+    assert len(kept) == 1

@@ -825,33 +825,35 @@ def _twigs(kd: cKDTree, branch_rows: list[dict[str, Any]], axes: list[FloatArray
     (``benches/RESULTS.md``, "Twigs over the thin end"). Given the trees'
     ``stems`` (:func:`_stem_nodes`, by tree id), a twig leaving the thin
     end is dropped if it comes within ``stem_clearance`` (m, across) of
-    another tree's stem: a thin end whose twigs take mostly a neighbour's
-    points has run into that neighbour's crown, and its new points come a
-    median 0.55 m across from the neighbour's stem, against 1.28 m where
-    they are mostly the tree's own (five captured plots, 309 thin ends)."""
+    another tree's stem. A thin end whose twigs take mostly a neighbour's
+    points has run into that neighbour's crown, and the nearest of its new
+    points comes a median 0.55 m across from the neighbour's stem, against
+    1.28 m where they are mostly the tree's own (five captured plots, 309
+    thin ends). It drops most of those (52 of 70), and at 20 years the
+    crowns gain, but at 5 years two more come out too wide N-S, so the
+    thin ends stay off."""
     owners = [b["tree_id"] for b in branch_rows]
     dense = [slicing._densified(a)[0] for a in axes] if over_thin_end else []
     others: dict[int, cKDTree] = {}  # by tree: the other trees' followed branches
+    centres = {t: np.array([c for _, c, _ in n]).reshape(-1, 3) for t, n in (stems or {}).items()}
     out: list[list[slicing.Twig] | None] = []
     for k, (b, axis, r) in enumerate(zip(branch_rows, axes, radii)):
         if passing[k]:
             out.append(None)
             continue
+        followed_end = axis[-1]
         if over_thin_end:
             tree_id = b["tree_id"]
             if tree_id not in others:
                 theirs = [d for d, o, p in zip(dense, owners, passing) if o != tree_id and not p]
                 others[tree_id] = cKDTree(np.vstack(theirs) if theirs else np.zeros((0, 3)))
-            followed_end = axis[-1]
             axis, r = slicing.with_thin_end(kd, axis, r, avoid=others[tree_id], clearance=clearance)
         found = slicing.twig_lines(kd, axis, r, seed=(seed, k), **options)
-        if over_thin_end and stems is not None and len(axis) > len(axes[k]):
-            beyond = axis[-1] - followed_end
-            beyond /= np.linalg.norm(beyond)
-            others_stems = [np.array([c for _, c, _ in n]).reshape(-1, 3) for t, n in stems.items()
-                            if t != b["tree_id"]]
+        if centres and len(axis) > len(axes[k]):
+            beyond = (axis[-1] - followed_end) / np.linalg.norm(axis[-1] - followed_end)
+            theirs_stems = [c for t, c in centres.items() if t != b["tree_id"]]
             found = [t for t in found if (t.start - followed_end) @ beyond <= 0
-                     or not _near_a_stem(kd.data[t.points], others_stems, stem_clearance)]
+                     or not _near_a_stem(kd.data[t.points], theirs_stems, stem_clearance)]
         out.append(found)
     return out
 
@@ -860,7 +862,8 @@ def _near_a_stem(p: FloatArray, stems: list[FloatArray], clearance: float) -> bo
     """Whether any of the points ``p`` (``(n, 3)``, m) lies within
     ``clearance`` (m) across of one of the ``stems`` (each its centres
     ``(k, 3)``, lowest first), at the point's height: the stem's centre
-    there, or its lowest or highest one beyond its ends."""
+    there, or its lowest or highest one beyond its ends (a stem's centres
+    rise along it, as :func:`numpy.interp` needs)."""
     for c in stems:
         if not len(c) or not len(p):
             continue
