@@ -24,6 +24,7 @@ On 2 cores a plot captures in about a minute and replays in one to two::
     python benches/twig_replay.py replay min_cover=0.7 max_gap=0.1   # other twig_lines settings
     python benches/twig_replay.py replay over_thin_end=1   # over the branches' thin ends too
     python benches/twig_replay.py replay over_thin_end=1 clearance=0.3
+    python benches/twig_replay.py replay over_thin_end=1 clearance=0.000001 stem_clearance=0.8
 """
 
 from __future__ import annotations
