@@ -841,7 +841,6 @@ def _twigs(kd: cKDTree, branch_rows: list[dict[str, Any]], axes: list[FloatArray
         if passing[k]:
             out.append(None)
             continue
-        followed_end = axis[-1]
         if over_thin_end:
             tree_id = b["tree_id"]
             if tree_id not in others:
@@ -849,10 +848,11 @@ def _twigs(kd: cKDTree, branch_rows: list[dict[str, Any]], axes: list[FloatArray
                 others[tree_id] = cKDTree(np.vstack(theirs) if theirs else np.zeros((0, 3)))
             axis, r = slicing.with_thin_end(kd, axis, r, avoid=others[tree_id], clearance=clearance)
         found = slicing.twig_lines(kd, axis, r, seed=(seed, k), **options)
-        if centres and len(axis) > len(axes[k]):
-            beyond = (axis[-1] - followed_end) / np.linalg.norm(axis[-1] - followed_end)
+        line = slicing._end_line(axes[k])  # the line with_thin_end carried the axis on along
+        if centres and len(axis) > len(axes[k]) and line is not None:
+            end, beyond = line
             theirs_stems = [c for t, c in centres.items() if t != b["tree_id"]]
-            found = [t for t in found if (t.start - followed_end) @ beyond <= 0
+            found = [t for t in found if (t.start - end) @ beyond <= 0
                      or not _near_a_stem(kd.data[t.points], theirs_stems, stem_clearance)]
         out.append(found)
     return out
@@ -863,15 +863,11 @@ def _near_a_stem(p: FloatArray, stems: list[FloatArray], clearance: float) -> bo
     ``clearance`` (m) across of one of the ``stems`` (each its centres
     ``(k, 3)``, lowest first), at the point's height: the stem's centre
     there, or its lowest or highest one beyond its ends (a stem's centres
-    rise along it, as :func:`numpy.interp` needs)."""
-    for c in stems:
-        if not len(c) or not len(p):
-            continue
-        x = np.interp(p[:, 2], c[:, 2], c[:, 0])
-        y = np.interp(p[:, 2], c[:, 2], c[:, 1])
-        if (np.hypot(p[:, 0] - x, p[:, 1] - y) < clearance).any():
-            return True
-    return False
+    rise along it, as :func:`numpy.interp` needs). From the axis, not the
+    bark (:func:`vdt.slicing._beyond_bark` with no radii): the clearance
+    was measured so."""
+    return len(p) > 0 and any(len(c) and (slicing._beyond_bark(p, c, np.zeros(len(c))) < clearance).any()
+                              for c in stems)
 
 
 #: How far (m) above the last ring of a stem, and how far round its line,
