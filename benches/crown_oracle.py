@@ -101,11 +101,7 @@ def main() -> None:
             scene = plot(preset, seed=seed)
             scan = scene.scan(seed=seed)  # evaluate scans the same plot again, alike
             tree, _ = sm.point_labels(scene, scan)
-            part = np.asarray(scan.points.attributes["part_id"])
-            first_of = {}
-            for t in scene.trees:
-                parts = np.unique(part[tree == t.tree_id])
-                first_of[t.tree_id] = dict(zip(parts.tolist(), t.first_order(parts).tolist()))
+            part, first_of = sm.part_labels(scene, scan, tree)
             truth.update(tree=tree, part=part, first_of=first_of)
             runs.append(sm.evaluate(preset, seed, 0))
             print(sm.row(f"{mode}: {preset} seed {seed}", runs[-1]), flush=True)

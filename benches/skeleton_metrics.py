@@ -78,6 +78,19 @@ def point_labels(scene: Any, scan: Any) -> tuple[np.ndarray, np.ndarray]:
     return point_tree, point_branch
 
 
+def part_labels(scene: Any, scan: Any, point_tree: np.ndarray) -> tuple[np.ndarray, dict[int, dict[int, int]]]:
+    """Each scanned point's part (the simulator's ``part_id``: 0 the stem,
+    then the branches and their twigs; a leaf carries the part bearing
+    it), and per tree the first-order branch of each of its parts scanned
+    (``Tree.first_order``), given ``point_tree`` from :func:`point_labels`."""
+    part = np.asarray(scan.points.attributes["part_id"])
+    first_of = {}
+    for tree in scene.trees:
+        parts = np.unique(part[point_tree == tree.tree_id])
+        first_of[tree.tree_id] = dict(zip(parts.tolist(), tree.first_order(parts).tolist()))
+    return part, first_of
+
+
 def match_branches(true_branches: Any, tree_id: int, points: list[np.ndarray], origins: np.ndarray,
                    point_tree: np.ndarray, point_branch: np.ndarray) -> list[tuple[int, int]]:
     """Which traced branches find which true ones, as ``(true row, traced

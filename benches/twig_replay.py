@@ -40,7 +40,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from branch_replay import command  # noqa: E402
-from skeleton_metrics import OUT, point_labels  # noqa: E402
+from skeleton_metrics import OUT, part_labels, point_labels  # noqa: E402
 
 CAPTURES = OUT / "twigs"
 
@@ -89,11 +89,7 @@ def capture(preset: str, seed: int) -> Path:
     if not np.allclose(got["xyz"], xyz[rows] - np.floor(xyz.min(axis=0)), atol=1e-6):
         raise SystemExit("the captured points are not the denoised rows of the scan: the pipeline changed")
     tree, branch = point_labels(scene, scan)
-    part = np.asarray(scan.points.attributes["part_id"])
-    first_of = {}
-    for t in scene.trees:
-        parts = np.unique(part[tree == t.tree_id])
-        first_of[t.tree_id] = dict(zip(parts.tolist(), t.first_order(parts).tolist()))
+    part, first_of = part_labels(scene, scan, tree)
     got.update(tree=tree[rows], branch=branch[rows], part=part[rows], first_of=first_of)
     CAPTURES.mkdir(parents=True, exist_ok=True)
     path = CAPTURES / f"{preset}_{seed}.pkl"
