@@ -10,8 +10,8 @@ twigs plus, from the simulator's labels:
 
 - ``none``: nothing (the pipeline as it is);
 - ``extend``: every point of each twig the pipeline's lines found (three
-  of a line's points on it), its leaves too: what finding the same twigs
-  to their tips would give;
+  of the tree's line points on it), its leaves too: what finding the
+  same twigs to their tips would give;
 - ``alltwigs``: every point of every twig of each first-order branch the
   tree's traced branches follow (20 of their points on it), its leaves
   too: what a perfect twig finder on the traced branches would give.
