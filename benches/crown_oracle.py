@@ -99,11 +99,11 @@ def main() -> None:
     try:
         for seed in seeds:
             scene = plot(preset, seed=seed)
-            scan = scene.scan(seed=seed)  # evaluate scans the same plot again, alike
+            scan = scene.scan(seed=seed)
             tree, _ = sm.point_labels(scene, scan)
             part, first_of = sm.part_labels(scene, scan, tree)
             truth.update(tree=tree, part=part, first_of=first_of)
-            runs.append(sm.evaluate(preset, seed, 0))
+            runs.append(sm.evaluate(preset, seed, 0, scanned=(scene, scan)))
             print(sm.row(f"{mode}: {preset} seed {seed}", runs[-1]), flush=True)
     finally:
         pipeline._traced_reach, pipeline.remove_noise = saved

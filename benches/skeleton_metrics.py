@@ -132,16 +132,19 @@ def match_branches(true_branches: Any, tree_id: int, points: list[np.ndarray], o
     return out
 
 
-def evaluate(preset: str, seed: int, draw: int = 0) -> dict[str, list[float]]:
+def evaluate(preset: str, seed: int, draw: int = 0, scanned: tuple[Any, Any] | None = None) -> dict[str, list[float]]:
     """One simulated plot measured (with ``measure_plot(seed=draw)``) and
     compared with its truth: the raw per-tree errors and branch counts, to
-    be pooled over plots by :func:`row`."""
+    be pooled over plots by :func:`row`. ``scanned``: the plot's scene and
+    scan, if the caller has them already (else they are made here)."""
     import vdt
     from vdt.metrics import crown_metrics
     from vdt.synthetic import plot
 
-    scene = plot(preset, seed=seed)
-    scan = scene.scan(seed=seed)
+    if scanned is None:
+        scene = plot(preset, seed=seed)
+        scanned = scene, scene.scan(seed=seed)
+    scene, scan = scanned
     t0 = time.perf_counter()
     res = vdt.measure_plot(scan, progress=False, branch_step=0.25, seed=draw)
     raw: dict[str, list[float]] = {k: [] for k in ("height", "crown_width_ns", "crown_width_ew", "tilt", "volume",
