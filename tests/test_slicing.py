@@ -507,6 +507,56 @@ def test_branch_seeds_leave_out_a_twig_that_points_at_the_stem_but_does_not_join
     assert len(both) == 2 and _angle_deg(both[1].direction, d2) < 5.0
 
 
+def test_a_small_branch_is_seeded_where_a_neighbours_branch_joins_the_shell_into_one_cluster() -> None:
+    """A neighbour's thick branch runs through the shell round the stem and
+    crosses a thin branch of the stem there: DBSCAN makes one cluster of
+    both, of which the thin branch holds about a twentieth. Its line is
+    still found (drawn through near pairs), and the neighbour's is no seed
+    (it misses the stem)."""
+    from vdt.slicing import branch_seeds
+
+    rng = np.random.default_rng(7)
+    stem = _tube([0.0, 0.0, 0.0], [0, 0, 1], 0.12, 8.0, 80000, rng)
+    d = np.array([math.sin(math.radians(45)), 0.0, math.cos(math.radians(45))])
+    thin = _tube([0.0, 0.0, 5.0], d, 0.02, 2.0, 3000, rng)
+    # through (0.3, 0, 5.3), where the thin branch is, along y
+    passing = _tube([0.3, -1.0, 5.1], [0, 1, 0.2], 0.04, 2.0, 30000, rng)
+    pts = np.vstack([stem, thin, passing])
+    pts = pts[(np.hypot(pts[:, 0], pts[:, 1]) > 0.11) | (pts[:, 2] < 3.5)]
+    centres = np.c_[np.zeros(17), np.zeros(17), np.arange(0.0, 8.5, 0.5)]
+    seeds = branch_seeds(pts, centres, np.full(17, 0.12), z_min=3.0)
+    assert len(seeds) == 1
+    assert _angle_deg(seeds[0].direction, d) < 5.0
+    assert np.linalg.norm(seeds[0].origin - [0.0, 0.0, 5.0]) < 0.08
+
+
+def test_branch_seeds_need_fewer_points_on_a_sparser_cloud() -> None:
+    """The smallest seed is an area of bark's worth of points. On a sparse
+    scan (about 1,600 points per m² of bark, 2.5 cm apart, against 15,000
+    on the simulated plots) three thin branches hold 50 to 80 points each in
+    the shell round the stem: all three are seeded, in their directions,
+    where the floor of a dense scan (:data:`MAX_SEED_POINTS`) drops them."""
+    from vdt.slicing import MAX_SEED_POINTS, bark_density, branch_seeds
+
+    rng = np.random.default_rng(3)
+    parts = [_tube([0.0, 0.0, 0.0], [0, 0, 1], 0.12, 8.0, 9500, rng)]
+    dirs = []
+    for z, az, angle in [(4.0, 0.0, 45.0), (4.6, 120.0, 40.0), (5.3, 240.0, 55.0)]:
+        d = np.array([math.sin(math.radians(angle)) * math.cos(math.radians(az)),
+                      math.sin(math.radians(angle)) * math.sin(math.radians(az)), math.cos(math.radians(angle))])
+        parts.append(_tube([0.0, 0.0, z], d, 0.015, 2.0, 300, rng))
+        dirs.append(d)
+    pts = np.vstack(parts)
+    pts = pts[(np.hypot(pts[:, 0], pts[:, 1]) > 0.11) | (pts[:, 2] < 3.5)]
+    centres = np.c_[np.zeros(17), np.zeros(17), np.arange(0.0, 8.5, 0.5)]
+    assert bark_density(pts, centres, np.full(17, 0.12)) == pytest.approx(9500 / (2 * np.pi * 0.12 * 8.0), rel=0.1)
+    seeds = branch_seeds(pts, centres, np.full(17, 0.12), z_min=3.0, min_junction=3)
+    assert len(seeds) == 3
+    assert all(_angle_deg(s.direction, d) < 5.0 for s, d in zip(seeds, dirs))
+    assert len(branch_seeds(pts, centres, np.full(17, 0.12), z_min=3.0, min_junction=3,
+                            min_points=MAX_SEED_POINTS)) < 3
+
+
 def test_branch_seeds_split_a_whorl_into_its_branches() -> None:
     """Two branches leaving the stem at the same height 30 degrees apart:
     their shell points form one cluster, whose axis runs between them."""

@@ -27,7 +27,8 @@ from numpy.polynomial import Polynomial
 from .pointcloud import points_and_heights, principal_direction
 
 __all__ = ["StemAxis", "Slice", "BranchSeed", "TracedBranch", "stem_axis", "cut_slices", "components", "stem_component",
-           "centre_radius", "axis_points", "axis_and_radii", "top_line", "extent_along", "tip_spread", "track", "branch_seeds", "leaving_direction",
+           "centre_radius", "axis_points", "axis_and_radii", "top_line", "extent_along", "tip_spread", "track", "bark_density", "branch_seeds",
+           "leaving_direction",
            "trace_branches", "follow_on", "tip_points", "Twig", "twig_lines", "passing_traces"]
 
 FloatArray = npt.NDArray[np.float64]
@@ -806,13 +807,33 @@ def tip_spread(
     return float(np.sqrt(np.mean(side ** 2) / 2))
 
 
+#: Smallest share of its cluster's points a line of :func:`_lines` holds.
+#: Where a neighbour's branch runs through the shell round a stem it joins
+#: the stem's branches there into one cluster of thousands of points, of
+#: which a thin branch holds a few hundred: at a tenth (before 2026-12-23)
+#: such branches had no line and no seed.
+LINE_MIN_SHARE = 0.02
+
+#: A line of :func:`_lines` within 25 degrees of an earlier one, its centre
+#: within the tolerance of that line, is a strip of the same thick branch
+#: (branches of a whorl 15 degrees apart lie 6 cm and more apart where they
+#: cross the shell).
+SAME_LINE_COS = float(np.cos(np.radians(25.0)))
+
+
 def _lines(q: FloatArray, tol: float, min_points: int, rng: np.random.Generator,
-           trials: int = 200, min_share: float = 0.1) -> list[npt.NDArray[np.intp]]:
+           trials: int = 200, min_share: float = LINE_MIN_SHARE) -> list[npt.NDArray[np.intp]]:
     """The straight lines in a cluster of points, largest first (RANSAC):
     the indices of the points within ``tol`` of each, a line kept while it
-    holds ``min_points`` and ``min_share`` of the cluster."""
+    holds ``min_points`` and ``min_share`` of the cluster; a line along an
+    earlier one (:data:`SAME_LINE_COS`) joins it, and one whose points lie
+    mostly within ``tol`` of earlier lines' is left out (it runs across
+    their fringes where they join)."""
+    from scipy.spatial import cKDTree
+
     rest = np.arange(len(q))
     out: list[npt.NDArray[np.intp]] = []
+    fitted: list[tuple[FloatArray, FloatArray]] = []  # each line's centre and direction
     while len(rest) >= max(min_points, 2):
         pts = q[rest]
         n = len(pts)
@@ -841,7 +862,16 @@ def _lines(q: FloatArray, tol: float, min_points: int, rng: np.random.Generator,
         best = np.linalg.norm(rel - np.outer(rel @ dd, dd), axis=1) < tol
         if best.sum() < max(min_points, min_share * len(q)):
             break
-        out.append(rest[best])
+        # a strip beside an earlier line, along it: the other side of a thick branch
+        same = next((m for m, (c0, d0) in enumerate(fitted) if abs(float(d0 @ dd)) >= SAME_LINE_COS
+                     and np.linalg.norm((c - c0) - ((c - c0) @ d0) * d0) < tol), None)
+        if same is not None:
+            out[same] = np.concatenate([out[same], rest[best]])
+        elif not out or np.mean(cKDTree(q[np.concatenate(out)]).query(pts[best], distance_upper_bound=tol)[0]
+                                < tol) <= 0.5:
+            out.append(rest[best])
+            fitted.append((c, dd))
+        # else: the fringes of earlier lines, across them
         rest = rest[~best]
     return out
 
@@ -899,6 +929,49 @@ def _zenith(d: FloatArray) -> float:
 MIN_SEED_ANGLE = 20.0
 
 
+#: Fewest and most points a branch seed needs (:func:`branch_seeds`): as
+#: many as :data:`SEED_BARK_AREA` of the stem's bark holds, within these.
+MIN_SEED_POINTS, MAX_SEED_POINTS = 15, 80
+
+#: A branch seed holds at least as many points as this much (m²) of the
+#: stem's bark does (:func:`bark_density`), up to :data:`MAX_SEED_POINTS`:
+#: 80 points on the simulated plots, scanned at about 15,000 points per m²
+#: of bark (see :func:`branch_seeds` for what it does there). An area, so
+#: that a sparser cloud keeps its branches; no more than the simulator's
+#: figure, because the bark below the crown of a tree near a scanner is
+#: scanned up to six times as densely as its crown, and a floor that rose
+#: with it found 214 instead of 230 branches at 20 years.
+SEED_BARK_AREA = 0.005
+
+
+def bark_density(xyz: npt.ArrayLike, stem_centres: npt.ArrayLike, stem_radii: npt.ArrayLike, *,
+                 length: float = 1.0, band: float = 0.02) -> float:
+    """Points per square metre of a stem's bark: the points ``xyz`` (``(n,
+    3)``, m) within ``band`` (m) of the stem's surface over its lowest
+    ``length`` (m) of sections (``stem_centres`` ``(k, 3)`` and
+    ``stem_radii`` ``(k,)``, m, lowest first), over the bark's area there.
+    The scan's density where it sees a stem whole, below the crown: what
+    a branch of the tree would show of itself at most. 0.0 where no
+    point is near.
+
+    Example:
+        >>> import numpy as np
+        >>> rng = np.random.default_rng(0)
+        >>> t, z = rng.uniform(0, 2 * np.pi, 20000), rng.uniform(0, 2, 20000)
+        >>> stem = np.c_[0.1 * np.cos(t), 0.1 * np.sin(t), z]  # 20,000 points on 1.26 m² of bark
+        >>> round(bark_density(stem, [[0, 0, 0], [0, 0, 2]], [0.1, 0.1]), -2)
+        15900.0
+    """
+    p = np.asarray(xyz, dtype=float).reshape(-1, 3)
+    c = np.asarray(stem_centres, dtype=float).reshape(-1, 3)
+    r = np.asarray(stem_radii, dtype=float).ravel()
+    lo = float(c[0, 2])
+    low = p[(p[:, 2] >= lo) & (p[:, 2] < lo + length)]
+    near = int(np.sum(np.abs(_beyond_bark(low, c, r)) < band))
+    area = 2.0 * np.pi * float(np.interp(lo + 0.5 * length, c[:, 2], r)) * length
+    return near / area if area > 0 else 0.0
+
+
 @dataclass(frozen=True)
 class BranchSeed:
     """Where a first-order branch leaves the stem, from :func:`branch_seeds`.
@@ -933,7 +1006,7 @@ def branch_seeds(
     z_min: float,
     shell: tuple[float, float] = (0.08, 0.4),
     eps: float = 0.05,
-    min_points: int = 15,
+    min_points: int | None = None,
     max_offset: float = 0.15,
     max_zenith: float = MAX_ZENITH,
     min_junction: int = 10,
@@ -973,9 +1046,20 @@ def branch_seeds(
     Branches of a whorl leave the stem side by side, and their points
     in the shell touch: one cluster. So each cluster is split into the
     straight lines it holds (points within ``line_tolerance`` metres of a
-    line; a line needs a tenth of the cluster's points and ``min_points``),
-    each line a seed. On the 10-year plot this raises the true branches
-    with a seed within 10 degrees of their direction from 71 to 90 of 105.
+    line; a line needs :data:`LINE_MIN_SHARE` of the cluster's points and
+    ``min_points``), each line a seed. On the 10-year plot this raises the
+    true branches with a seed within 10 degrees of their direction from 71
+    to 90 of 105. A neighbour's branch passing through the shell joins the
+    branches it touches into one cluster, so a line may hold as little as
+    a fiftieth of its cluster; but strips along a thick branch are that
+    branch, and lines across the fringes of those found are none (see
+    :func:`_lines`). Small lines are more often a second trace of a
+    branch, or a neighbour's branch, than a branch: a seed holds
+    ``min_points``, by default as many as :data:`SEED_BARK_AREA` of the
+    stem's bark does. On nine simulated plots (``benches/branch_replay.py``)
+    the three together find 201 / 252 / 229 of 217 / 302 / 377 branches
+    (5 / 10 / 20 years) instead of 201 / 247 / 221, and 97 / 90 / 83 % of
+    the traces are true instead of 93 / 88 / 75 %.
 
     And it must grow out of the stem: the cluster starts at the shell's
     inner edge, and at least ``min_junction`` points fill the gap between
@@ -995,7 +1079,10 @@ def branch_seeds(
         z_min: Lowest z (m) to look at (a little under the crown base).
         shell: Inner and outer distance (m) of the shell beyond the stem surface.
         eps: DBSCAN radius (m).
-        min_points: Smallest cluster taken for a branch.
+        min_points: Smallest cluster (and line in it) taken for a branch;
+            None: as many points as :data:`SEED_BARK_AREA` of the stem's
+            bark holds (:func:`bark_density`), from :data:`MIN_SEED_POINTS`
+            to :data:`MAX_SEED_POINTS`.
         max_offset: Largest miss (m) of the stem's surface by the cluster's line.
         max_zenith: Largest angle (deg) between the branch direction and straight up.
         min_junction: Fewest points between the stem's surface and the
@@ -1030,6 +1117,8 @@ def branch_seeds(
         return []
     order = np.argsort(c[:, 2])
     c, r = c[order], r[order]
+    if min_points is None:
+        min_points = int(np.clip(round(SEED_BARK_AREA * bark_density(p, c, r)), MIN_SEED_POINTS, MAX_SEED_POINTS))
     z = p[:, 2]
     sel = (z >= z_min) & (z <= c[-1, 2] + 0.3)
     out_d = _beyond_bark(p[sel], c, r)
