@@ -557,6 +557,20 @@ def test_branch_seeds_need_fewer_points_on_a_sparser_cloud() -> None:
                             min_points=MAX_SEED_POINTS)) < 3
 
 
+def test_bark_density_says_what_it_needs() -> None:
+    from vdt.slicing import bark_density
+
+    pts = np.zeros((10, 3))
+    with pytest.raises(ValueError, match="one radius per centre"):
+        bark_density(pts, [[0.0, 0.0, 0.0], [0.0, 0.0, 1.0]], [0.1])
+    with pytest.raises(ValueError, match="one centre at least"):
+        bark_density(pts, np.zeros((0, 3)), [])
+    with pytest.raises(ValueError, match="length"):
+        bark_density(pts, [[0.0, 0.0, 0.0], [0.0, 0.0, 1.0]], [0.1, 0.1], length=0.0)
+    # centres in any order; no point on the bark, no density
+    assert bark_density(pts + [1.0, 0.0, 0.5], [[0.0, 0.0, 1.0], [0.0, 0.0, 0.0]], [0.1, 0.1]) == 0.0
+
+
 def test_branch_seeds_split_a_whorl_into_its_branches() -> None:
     """Two branches leaving the stem at the same height 30 degrees apart:
     their shell points form one cluster, whose axis runs between them."""

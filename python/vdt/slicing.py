@@ -27,9 +27,8 @@ from numpy.polynomial import Polynomial
 from .pointcloud import points_and_heights, principal_direction
 
 __all__ = ["StemAxis", "Slice", "BranchSeed", "TracedBranch", "stem_axis", "cut_slices", "components", "stem_component",
-           "centre_radius", "axis_points", "axis_and_radii", "top_line", "extent_along", "tip_spread", "track", "bark_density", "branch_seeds",
-           "leaving_direction",
-           "trace_branches", "follow_on", "tip_points", "Twig", "twig_lines", "passing_traces"]
+           "centre_radius", "axis_points", "axis_and_radii", "top_line", "extent_along", "tip_spread", "track", "bark_density",
+           "branch_seeds", "leaving_direction", "trace_branches", "follow_on", "tip_points", "Twig", "twig_lines", "passing_traces"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -940,7 +939,7 @@ MIN_SEED_POINTS, MAX_SEED_POINTS = 15, 80
 #: that a sparser cloud keeps its branches; no more than the simulator's
 #: figure, because the bark below the crown of a tree near a scanner is
 #: scanned up to six times as densely as its crown, and a floor that rose
-#: with it found 214 instead of 230 branches at 20 years.
+#: with it found 211 instead of 229 branches at 20 years.
 SEED_BARK_AREA = 0.005
 
 
@@ -949,7 +948,7 @@ def bark_density(xyz: npt.ArrayLike, stem_centres: npt.ArrayLike, stem_radii: np
     """Points per square metre of a stem's bark: the points ``xyz`` (``(n,
     3)``, m) within ``band`` (m) of the stem's surface over its lowest
     ``length`` (m) of sections (``stem_centres`` ``(k, 3)`` and
-    ``stem_radii`` ``(k,)``, m, lowest first), over the bark's area there.
+    ``stem_radii`` ``(k,)``, m, in any order), over the bark's area there.
     The scan's density where it sees a stem whole, below the crown: what
     a branch of the tree would show of itself at most. 0.0 where no
     point is near.
@@ -965,6 +964,11 @@ def bark_density(xyz: npt.ArrayLike, stem_centres: npt.ArrayLike, stem_radii: np
     p = np.asarray(xyz, dtype=float).reshape(-1, 3)
     c = np.asarray(stem_centres, dtype=float).reshape(-1, 3)
     r = np.asarray(stem_radii, dtype=float).ravel()
+    _positive(length=length, band=band)
+    if len(c) == 0 or len(c) != len(r):
+        raise ValueError(f"{len(c)} stem centres and {len(r)} radii: give one radius per centre, one centre at least")
+    order = np.argsort(c[:, 2])
+    c, r = c[order], r[order]
     lo = float(c[0, 2])
     low = p[(p[:, 2] >= lo) & (p[:, 2] < lo + length)]
     near = int(np.sum(np.abs(_beyond_bark(low, c, r)) < band))
