@@ -2,12 +2,12 @@
 
 ``skeleton_metrics.py`` measures whole plots, 1 to 2 minutes each with
 branch tracing on. A change to how branches are seeded or followed
-(:mod:`vdt.slicing`: ``branch_seeds``, ``trace_branches``) only needs the
+(:mod:`vdt.branches`: ``branch_seeds``, ``trace_branches``) only needs the
 input of each tree's tracing, though, and that does not change with it.
 So this captures, per simulated plot, what the pipeline hands each tree's
 branch tracing (its points, wood, measured stem and crown base; the last
 pass of each tree), with every point's true tree and first-order branch,
-into ``benches/out/replay/``; and then replays ``slicing.trace_branches``
+into ``benches/out/replay/``; and then replays ``branches.trace_branches``
 on all of them and scores the traces as ``skeleton_metrics.py`` does
 (:func:`skeleton_metrics.match_branches`). On 2 cores: a 20-year plot
 captures in about 90 s and replays in about 10 s.
@@ -98,17 +98,17 @@ def capture(preset: str, seed: int) -> Path:
 
 
 def replay(path: Path) -> dict[str, int]:
-    """``slicing.trace_branches`` on every captured tree of one plot, scored:
+    """``branches.trace_branches`` on every captured tree of one plot, scored:
     true branches, traced, found, of those with length within 20 % and
     angle within 5 degrees, and the seconds spent."""
-    from vdt import slicing
+    from vdt import branches
 
     with open(path, "rb") as f:
         trees = pickle.load(f)["trees"]
     tot = dict(n_true=0, traced=0, found=0, length_ok=0, angle_ok=0, seconds=0.0)
     for t in trees:
         t0 = time.perf_counter()
-        fb = slicing.trace_branches(t["p"], t["wood"], t["centres"], t["radii"], z_min=t["z_min"] - 0.3,
+        fb = branches.trace_branches(t["p"], t["wood"], t["centres"], t["radii"], z_min=t["z_min"] - 0.3,
                                     step=t["step"], thickness=t["thickness"], seed=t["seed"])
         tot["seconds"] += time.perf_counter() - t0
         tb = t["truth"]

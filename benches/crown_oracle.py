@@ -1,7 +1,7 @@
 """How far better twigs could take the crown widths: the pipeline with its twigs helped by the truth.
 
 After the second segmentation, each traced branch's twigs
-(``vdt.slicing.twig_lines``) claim the leaves round them for their tree
+(``vdt.branches.twig_lines``) claim the leaves round them for their tree
 (``vdt.segmentation.claim_round``), and the crown widths of
 ``skeleton_metrics.py`` hang on those claims. This runs
 ``skeleton_metrics.evaluate`` (one draw, ``measure_plot(seed=0)``) with

@@ -1,7 +1,7 @@
 """Twig finding replayed on captured plots: how many of the traced branches' twigs are found.
 
 A traced branch's twigs (second-order branches, a centimetre thick) claim
-the leaves round them for their tree's crown (``vdt.slicing.twig_lines``,
+the leaves round them for their tree's crown (``vdt.branches.twig_lines``,
 then ``vdt.segmentation.claim_round``); the crown widths of
 ``skeleton_metrics.py`` hang on them. This captures, per simulated plot,
 what the pipeline hands its branch reach (``pipeline._traced_reach``: the
@@ -11,7 +11,7 @@ and replays the branches' reach and their twigs on every capture.
 
 A true twig counts if at least 10 of its points were scanned and one lies
 within 15 cm of its traced branch's axis (as far as the branch was
-followed, and on over its thin end: ``slicing.with_thin_end``); it is found if 3 of the points a twig line takes are its own.
+followed, and on over its thin end: ``branches.with_thin_end``); it is found if 3 of the points a twig line takes are its own.
 Per age the table gives the twigs found, how far along them the lines
 reach (summed over the found ones), how many lines were taken, and the
 share of the lines' points that are their branch's tree's (the rest are
@@ -54,7 +54,7 @@ def capture(preset: str, seed: int) -> Path:
     """Runs one simulated plot up to its branch reach and keeps that
     stage's input, with each point's true tree, first-order branch and part."""
     import vdt
-    from vdt import pipeline, slicing
+    from vdt import pipeline
     from vdt.synthetic import plot
 
     got: dict[str, Any] = {}
@@ -104,7 +104,7 @@ def replay(path: Path, **options: Any) -> Counter:
     """The captured branches followed on as the pipeline follows them, their
     twigs found as the pipeline finds them (``pipeline._twigs(**options)``) and scored."""
     from scipy.spatial import cKDTree
-    from vdt import pipeline, slicing
+    from vdt import branches, pipeline
 
     with open(path, "rb") as f:
         c = pickle.load(f)
@@ -141,7 +141,7 @@ def replay(path: Path, **options: Any) -> Counter:
             for p, n in Counter(part[mine].tolist()).items():
                 if n >= 3:
                     reach[p] = max(reach.get(p, 0.0), t.length)
-        on_axis = cKDTree(slicing.with_thin_end(kd, axis, r)[0])  # the same twigs, either way
+        on_axis = cKDTree(branches.with_thin_end(kd, axis, r)[0])  # the same twigs, either way
         for p, first_order in first_of[true_tree].items():
             if first_order != true_branch or p in (true_branch, 0) or p < 0:
                 continue

@@ -329,6 +329,7 @@ def test_a_traced_branchs_twig_keeps_its_leaves_beside_a_neighbours_stem(monkeyp
     paths = vdt.measure_plot(cloud, progress=False, method="limit", branch_step=0.25)
     assert (paths.labels["tree_id"][n0 + len(twig):] == a_id).mean() < 0.8  # what the paths alone get wrong
 
+
 def test_a_failure_while_mending_crowns_keeps_the_first_segmentation(branched_tree, monkeypatch):
     cloud, _ = branched_tree
     plain = vdt.measure_plot(cloud, progress=False, method="limit", branch_step=0.25)
@@ -336,7 +337,7 @@ def test_a_failure_while_mending_crowns_keeps_the_first_segmentation(branched_tr
     def broken(*args, **kwargs):
         raise RuntimeError("a bug in following branches on")
 
-    monkeypatch.setattr(pipeline.slicing, "follow_on", broken)
+    monkeypatch.setattr(pipeline.branches, "follow_on", broken)
     res = vdt.measure_plot(cloud, progress=False, method="limit", branch_step=0.25)
     assert res.params["branch_reach"]["error"] == ("crowns not mended by the traced branches: "
                                                    "RuntimeError: a bug in following branches on")

@@ -102,7 +102,7 @@ def _write_ply(path: Path, fmt: str, xyz, extra: dict) -> None:
     """A tiny PLY writer: vertex element (x, y, z as double, extras by dtype), then a face element."""
     names = {"f4": "float", "f8": "double", "u1": "uchar", "i4": "int", "u2": "ushort"}
     props = [("x", "f8"), ("y", "f8"), ("z", "f8")] + [(k, v.dtype.str[1:]) for k, v in extra.items()]
-    head = [f"ply", f"format {fmt} 1.0", "comment made by the test", f"element vertex {len(xyz)}"]
+    head = ["ply", f"format {fmt} 1.0", "comment made by the test", f"element vertex {len(xyz)}"]
     head += [f"property {names[t]} {n}" for n, t in props]
     head += ["element face 1", "property list uchar int vertex_indices", "end_header"]
     cols = {"x": xyz[:, 0], "y": xyz[:, 1], "z": xyz[:, 2], **extra}

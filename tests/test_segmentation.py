@@ -132,7 +132,6 @@ def test_floating_crown_top_jumps_further_than_a_standing_cluster():
 ])
 def test_bad_input_named(bad, match):
     pts = np.random.default_rng(0).uniform(0, 2, (10, 3))
-    kw = {"xyz": pts, "height": pts[:, 2] if bad.get("xyz") is None or bad["xyz"].ndim == 1 else None}
     xyz = bad.pop("xyz", pts)
     height = np.zeros(len(xyz))
     with pytest.raises(ValueError, match=match):

@@ -38,7 +38,7 @@ import numpy.typing as npt
 import pandas as pd
 from scipy.spatial import cKDTree
 
-from . import slicing
+from . import branches, slicing
 from .export import atomic_path, write_csv
 from .ground import ground_stage, remove_noise
 from .pointcloud import PointCloud
@@ -411,7 +411,7 @@ def measure_plot(
         wood_radius: Neighbourhood (m) of the wood/leaf features.
         branch_step: Spacing (m) of slices along first-order branches, which
             are then found where they leave the stem above the crown base
-            and followed outwards (:func:`vdt.slicing.branch_seeds`,
+            and followed outwards (:func:`vdt.branches.branch_seeds`,
             :func:`vdt.slicing.track`); default None, stems only. Over
             90 simulated rubber trees per age, 93 and 83 % of branches
             are found at 5 and 10 years, their angles within 5 degrees
@@ -420,8 +420,8 @@ def measure_plot(
             under 0.8 m, 56 % (``benches/RESULTS.md``). The branches also
             mend the segmentation where crowns interlock: each is followed on
             through the plot's points past where its tree's share of them
-            stops (:func:`vdt.slicing.follow_on`,
-            :func:`vdt.slicing.tip_points`), and what it reaches is the
+            stops (:func:`vdt.branches.follow_on`,
+            :func:`vdt.branches.tip_points`), and what it reaches is the
             tree's in a second segmentation; crown widths within 0.3 m go
             from 53 / 60 / 67 % (N-S) and 70 / 47 / 37 % (E-W) to 73 / 73
             / 80 % and 83 / 70 / 57 % at 5 / 10 / 20 years, heights within
@@ -429,7 +429,7 @@ def measure_plot(
             followed on through the plot's points with the leaves round
             it: 10-year heights within 0.2 m from 72 to 83 % (but 20-year
             from 80 to 73 %, see ``benches/RESULTS.md``). And each traced
-            branch's twigs (:func:`vdt.slicing.twig_lines`) claim the
+            branch's twigs (:func:`vdt.branches.twig_lines`) claim the
             leaves within 0.3 m of them for the tree's crown
             (:func:`vdt.segmentation.claim_round`): over 30 trees per age,
             the widths' mean errors fall from 0.19 / 0.28 / 0.27 m to 0.15
@@ -606,7 +606,7 @@ def measure_plot(
     results, radii = _measure(jobs_xy, method=method, noise=noise, fill_gaps=fill_gaps, threads=jobs, seed=seed,
                               progress=show)
     sections = _sections_table(jobs_meta, jobs_xy, results, radii, offset)
-    branches = _branches_table(branch_rows, sections, offset)
+    branch_table = _branches_table(branch_rows, sections, offset)
     _finish_trees(tree_rows, sections, jobs_xy)
     t = stage("tape", t)
     stages.close()
@@ -635,7 +635,7 @@ def measure_plot(
             if c in rejected:
                 rejected[c] += offset[2]
     t = time.perf_counter()
-    skeletons = _skeletons_and_tree_metrics(tree_rows, sections, branches, step, branch_step is not None)
+    skeletons = _skeletons_and_tree_metrics(tree_rows, sections, branch_table, step, branch_step is not None)
     timings["skeleton"] = round(time.perf_counter() - t, 3)
     timings["total"] = round(time.perf_counter() - t_start, 3)
     trees = pd.DataFrame(tree_rows, columns=_TREE_COLUMNS)
@@ -647,7 +647,7 @@ def measure_plot(
     preview = _preview(point_idx, xyz, offset, tree_id)
     return PlotResult(trees, sections, rejected, params, _versions(), timings,
                       {"tree_id": tree_id, "wood_leaf": wood_leaf, "slice_id": slice_id},
-                      source, offset, branches, skeletons, preview)
+                      source, offset, branch_table, skeletons, preview)
 
 
 _TREE_COLUMNS = ["tree_id", "x", "y", "z", "x_dbh", "y_dbh", "dbh", "dbh_area", "dbh_circle", "dbh_completeness",
@@ -715,13 +715,13 @@ def _traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.
     """The points each tree's traced branches and stem reach (``first``: a
     :func:`_slice_trees` with branch tracing), as seeds of a second
     segmentation, by tree id; and the points of the branches' twigs
-    (:func:`vdt.slicing.twig_lines`), by tree id, which claim the points
+    (:func:`vdt.branches.twig_lines`), by tree id, which claim the points
     round them after it (:func:`vdt.segmentation.claim_round`).
 
     The branches' are their slices' pieces, their pieces followed on
     through the plot's points ``free`` (the rows of ``xyz`` not ground)
-    past the tree's (:func:`vdt.slicing.follow_on`), and the thin ends past
-    that (:func:`vdt.slicing.tip_points`). On three simulated plots of each
+    past the tree's (:func:`vdt.branches.follow_on`), and the thin ends past
+    that (:func:`vdt.branches.tip_points`). On three simulated plots of each
     age (30 trees per age), these put more crown widths within 0.3 m (E-W
     70 to 83 %, 47 to 70 %, 37 to 57 % at 5, 10, 20 years; N-S 53 to 73 %,
     60 to 73 %, 67 to 80 %) and heights within 0.2 m (10 years: 73 to
@@ -733,7 +733,7 @@ def _traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.
     the neighbour the stem and the leaves round its top.
 
     The twigs are those of the branches not passing another tree's stem
-    (:func:`vdt.slicing.passing_traces`), along their followed part
+    (:func:`vdt.branches.passing_traces`), along their followed part
     (:func:`_twigs`). They are no seeds: their paths
     would open on past them, into a neighbour's top (see
     ``benches/RESULTS.md``, "Twigs claim the leaves round them")."""
@@ -773,11 +773,11 @@ def _followed_branches(first: tuple[Any, ...], kd: cKDTree, free: npt.NDArray[np
     tracing) followed on through the plot's points ``kd`` (of the rows
     ``free`` of the pipeline's points): each branch's points by (tree id,
     branch id), rows of the pipeline's points (its slices' pieces, the
-    pieces followed on, :func:`vdt.slicing.follow_on`, and the thin end,
-    :func:`vdt.slicing.tip_points`); per branch of ``first``, its axis
+    pieces followed on, :func:`vdt.branches.follow_on`, and the thin end,
+    :func:`vdt.branches.tip_points`); per branch of ``first``, its axis
     (``(k, 3)``, m, base first) and radii (m, 5 mm at least) as far as it
     was followed; and whether it passes another tree's stem
-    (:func:`vdt.slicing.passing_traces`). ``benches/twig_replay.py``
+    (:func:`vdt.branches.passing_traces`). ``benches/twig_replay.py``
     replays this on captured plots, so the bench follows what the pipeline
     follows."""
     _, _, jobs_meta, slice_members, branch_rows = first
@@ -787,15 +787,15 @@ def _followed_branches(first: tuple[Any, ...], kd: cKDTree, free: npt.NDArray[np
             pieces.setdefault((m["tree_id"], m["branch_id"]), []).append(members)
     axes, radii = [], []
     for b in branch_rows:
-        more = slicing.follow_on(kd, b["traced"], step=branch_step, thickness=thickness)
+        more = branches.follow_on(kd, b["traced"], step=branch_step, thickness=thickness)
         more_axis, more_radii = slicing.axis_and_radii(more)
         axis = np.vstack([b["traced"].axis, more_axis])
         got = pieces.setdefault((b["tree_id"], b["branch_id"]), [])
         got.extend(free[sl.index[piece]] for sl, piece in more)
-        got.append(free[slicing.tip_points(kd, axis)])
+        got.append(free[branches.tip_points(kd, axis)])
         axes.append(axis)
         radii.append(np.maximum(np.r_[slicing.axis_and_radii(b["traced"].slices)[1], more_radii], 0.005))
-    passing = slicing.passing_traces(axes, [b["tree_id"] for b in branch_rows])
+    passing = branches.passing_traces(axes, [b["tree_id"] for b in branch_rows])
     return pieces, axes, radii, passing
 
 
@@ -807,8 +807,8 @@ STEM_CLEARANCE = 0.8
 def _twigs(kd: cKDTree, branch_rows: list[dict[str, Any]], axes: list[FloatArray], radii: list[FloatArray],
            passing: npt.NDArray[np.bool_], seed: int, *, over_thin_end: bool = False,
            clearance: float = 0.5, stems: Mapping[int, list[tuple[float, FloatArray, float]]] | None = None,
-           stem_clearance: float = STEM_CLEARANCE, **options: Any) -> list[list[slicing.Twig] | None]:
-    """Each followed branch's twigs (:func:`vdt.slicing.twig_lines` with
+           stem_clearance: float = STEM_CLEARANCE, **options: Any) -> list[list[branches.Twig] | None]:
+    """Each followed branch's twigs (:func:`vdt.branches.twig_lines` with
     ``options``) among the plot's points ``kd``, None for a branch passing
     another tree's stem; ``axes``, ``radii`` and ``passing`` as
     :func:`_followed_branches` gives them. Each branch has its own draws
@@ -816,7 +816,7 @@ def _twigs(kd: cKDTree, branch_rows: list[dict[str, Any]], axes: list[FloatArray
     on the branches before it.
 
     With ``over_thin_end`` they are looked for over its thin end past its
-    last ring too (:func:`vdt.slicing.with_thin_end`), as far as it keeps
+    last ring too (:func:`vdt.branches.with_thin_end`), as far as it keeps
     ``clearance`` (m) from the other trees' followed branches. That finds
     more twigs (on five captured plots 84 / 85 / 81 -> 95 / 89 / 87 % of
     those along the followed branch and its thin end, 5 / 10 / 20 years,
@@ -833,10 +833,10 @@ def _twigs(kd: cKDTree, branch_rows: list[dict[str, Any]], axes: list[FloatArray
     crowns gain, but at 5 years two more come out too wide N-S, so the
     thin ends stay off."""
     owners = [b["tree_id"] for b in branch_rows]
-    dense = [slicing._densified(a)[0] for a in axes] if over_thin_end else []
+    dense = [branches.densified(a)[0] for a in axes] if over_thin_end else []
     others: dict[int, cKDTree] = {}  # by tree: the other trees' followed branches
     centres = {t: np.array([c for _, c, _ in n]).reshape(-1, 3) for t, n in (stems or {}).items()}
-    out: list[list[slicing.Twig] | None] = []
+    out: list[list[branches.Twig] | None] = []
     for k, (b, axis, r) in enumerate(zip(branch_rows, axes, radii)):
         if passing[k]:
             out.append(None)
@@ -846,9 +846,9 @@ def _twigs(kd: cKDTree, branch_rows: list[dict[str, Any]], axes: list[FloatArray
             if tree_id not in others:
                 theirs = [d for d, o, p in zip(dense, owners, passing) if o != tree_id and not p]
                 others[tree_id] = cKDTree(np.vstack(theirs) if theirs else np.zeros((0, 3)))
-            axis, r = slicing.with_thin_end(kd, axis, r, avoid=others[tree_id], clearance=clearance)
-        found = slicing.twig_lines(kd, axis, r, seed=(seed, k), **options)
-        line = slicing._end_line(axes[k])  # the line with_thin_end carried the axis on along
+            axis, r = branches.with_thin_end(kd, axis, r, avoid=others[tree_id], clearance=clearance)
+        found = branches.twig_lines(kd, axis, r, seed=(seed, k), **options)
+        line = branches.end_line(axes[k])  # the line with_thin_end carried the axis on along
         if centres and len(axis) > len(axes[k]) and line is not None:
             end, beyond = line
             theirs_stems = [c for t, c in centres.items() if t != b["tree_id"]]
@@ -864,9 +864,9 @@ def _near_a_stem(p: FloatArray, stems: list[FloatArray], clearance: float) -> bo
     ``(k, 3)``, lowest first), at the point's height: the stem's centre
     there, or its lowest or highest one beyond its ends (a stem's centres
     rise along it, as :func:`numpy.interp` needs). From the axis, not the
-    bark (:func:`vdt.slicing._beyond_bark` with no radii): the clearance
+    bark (:func:`vdt.branches.beyond_bark` with no radii): the clearance
     was measured so."""
-    return len(p) > 0 and any(len(c) and (slicing._beyond_bark(p, c, np.zeros(len(c))) < clearance).any()
+    return len(p) > 0 and any(len(c) and (branches.beyond_bark(p, c, np.zeros(len(c))) < clearance).any()
                               for c in stems)
 
 
@@ -892,7 +892,7 @@ def _stem_top(kd: cKDTree, nodes: list[tuple[float, FloatArray, float]], step: f
                          max_misses=2, max_growth=3.0, max_radius=1.5 * rad + 0.01, **_upper_stem(max_thickness))
     line = np.vstack([axis, slicing.axis_points(more)])
     rows = [sl.index[piece] for sl, piece in more]
-    rows.append(slicing.tip_points(kd, line, radius=CROWN_TOP_RADIUS, max_length=CROWN_TOP_LENGTH))
+    rows.append(branches.tip_points(kd, line, radius=CROWN_TOP_RADIUS, max_length=CROWN_TOP_LENGTH))
     return np.unique(np.concatenate(rows))
 
 
@@ -917,7 +917,7 @@ def _drop_short(stems: list[Stem], tree_id: npt.NDArray[np.int32], height: Float
     return kept, new_id[tree_id], short, given
 
 
-def _skeletons_and_tree_metrics(rows: list[dict[str, Any]], sections: pd.DataFrame, branches: pd.DataFrame,
+def _skeletons_and_tree_metrics(rows: list[dict[str, Any]], sections: pd.DataFrame, branch_table: pd.DataFrame,
                                 step: float, traced: bool) -> list[Skeleton]:
     """Per measured tree: its skeleton, stem volume, tilt and branch metrics."""
     skeletons = []
@@ -932,10 +932,10 @@ def _skeletons_and_tree_metrics(rows: list[dict[str, Any]], sections: pd.DataFra
             except ValueError as e:
                 row["reason"] = _join(row["reason"], f"no tilt: {e}")
         if traced:
-            b = branches[branches.tree_id == row["tree_id"]]
+            b = branch_table[branch_table.tree_id == row["tree_id"]]
             row.update(branch_metrics(b["length"].to_numpy(float), b["included_angle"].to_numpy(float)))
         try:
-            sk = build_skeleton(pd.Series(row), sections, branches if traced else None, step=step)
+            sk = build_skeleton(pd.Series(row), sections, branch_table if traced else None, step=step)
         except Exception as e:  # a tree without a skeleton keeps its table row
             row["reason"] = _join(row["reason"], f"no skeleton: {e}")
             continue
@@ -997,20 +997,20 @@ def _tree_row(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: Fl
 
 
 def _trace_branches(p: FloatArray, kd: cKDTree, wood: npt.NDArray[np.intp], stem_nodes: list[tuple[FloatArray, float]],
-                    z_min: float, step: float, thickness: float, add: Any, branches: list[dict[str, Any]],
+                    z_min: float, step: float, thickness: float, add: Any, branch_rows: list[dict[str, Any]],
                     tree_id: int, base_z: float, seed: int) -> None:
-    """The tree's first-order branches (:func:`vdt.slicing.trace_branches`),
+    """The tree's first-order branches (:func:`vdt.branches.trace_branches`),
     their slices queued for the tape (``add``) and their rows for the
-    branch table (``branches``)."""
+    branch table (``branch_rows``)."""
     centres = np.array([c for c, _ in stem_nodes])
     radii = np.array([r for _, r in stem_nodes])
     everything = np.arange(len(p))
     # seeds from a little under the crown base: the lowest branches leave there
-    for bid, b in enumerate(slicing.trace_branches(p, wood, centres, radii, z_min=z_min - 0.3, step=step,
+    for bid, b in enumerate(branches.trace_branches(p, wood, centres, radii, z_min=z_min - 0.3, step=step,
                                                    thickness=thickness, kd=kd, seed=seed), start=1):
         for tsl, piece in b.slices:
             add(tsl, everything, piece, float(tsl.centre[2] - base_z), b.thickness, branch_id=bid)
-        branches.append({"tree_id": tree_id, "branch_id": bid, "origin": b.origin, "direction": b.direction,
+        branch_rows.append({"tree_id": tree_id, "branch_id": bid, "origin": b.origin, "direction": b.direction,
                          "included_angle": b.included_angle, "length": b.length, "n_sections": len(b.slices),
                          "traced": b})
 
@@ -1019,7 +1019,7 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
                 wood: npt.NDArray[np.bool_], offset: FloatArray, band_mid: float, step: float, thickness: float, max_thickness: float,
                 dbh_height: float, row: dict[str, Any], jobs_xy: list[FloatArray], jobs_meta: list[dict[str, Any]],
                 members: list[npt.NDArray[np.intp]], branch_step: float | None = None,
-                branches: list[dict[str, Any]] | None = None, seed: int = 0) -> None:
+                branch_rows: list[dict[str, Any]] | None = None, seed: int = 0) -> None:
     """Axis, slices and components of one tree; appends its slice components
     to the batch (all of a tree's or none, so a failure leaves no half tree).
 
@@ -1167,8 +1167,8 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
     jobs_xy.extend(new_xy)
     jobs_meta.extend(new_meta)
     members.extend(new_members)
-    if branches is not None:
-        branches.extend(new_branches)
+    if branch_rows is not None:
+        branch_rows.extend(new_branches)
 
 
 _SECTION_COLUMNS = ["section_id", "tree_id", "branch_id", "s", "height", "thickness", "is_dbh", "kind", "component", "x", "y", "z", "area",

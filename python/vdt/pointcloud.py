@@ -174,3 +174,30 @@ def cell_share(inverse: npt.NDArray[np.int64], mask: npt.ArrayLike, n_cells: int
     """Per cell of :func:`voxelise` (``inverse`` maps points to cells), the
     share of its points where ``mask`` is true."""
     return np.bincount(inverse, np.asarray(mask, dtype=float), n_cells) / np.bincount(inverse, minlength=n_cells)
+
+
+def positive_lengths(**values: float) -> None:
+    """Raise a ``ValueError`` naming the first of ``values`` that is not a
+    positive, finite number of metres."""
+    for name, v in values.items():
+        if not np.isfinite(v) or v <= 0:
+            raise ValueError(f"{name} must be a positive number of metres, got {v}")
+
+
+def unit_ray(start: npt.ArrayLike, direction: npt.ArrayLike) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """``start`` ``(3,)`` and ``direction`` made unit, checked finite and
+    non-zero (else a ``ValueError`` saying so)."""
+    c = np.asarray(start, dtype=float).reshape(3)
+    t = np.asarray(direction, dtype=float).reshape(3)
+    norm = float(np.linalg.norm(t))
+    if not (np.isfinite(c).all() and np.isfinite(t).all() and norm > 0):
+        raise ValueError("start and direction must be finite and direction non-zero")
+    return c, t / norm
+
+
+def as_kdtree(points: Any) -> Any:
+    """A :class:`scipy.spatial.cKDTree` of ``points`` ``(n, 3)`` (m), or
+    ``points`` itself if it is one already (a plot's tree is built once)."""
+    from scipy.spatial import cKDTree
+
+    return points if isinstance(points, cKDTree) else cKDTree(np.asarray(points, dtype=float).reshape(-1, 3))

@@ -552,7 +552,7 @@ def claim_round(
     Where crowns interlock, the shortest path to a twig's leaves can be a
     neighbour's: the twig is too thin for the wood score, and through
     leaves the neighbour's branch is nearer. A twig found along its own
-    branch (:func:`vdt.slicing.twig_lines`) says whose the leaves round it
+    branch (:func:`vdt.branches.twig_lines`) says whose the leaves round it
     are. As seeds of the paths instead, the twigs' points also open paths
     on past them: on a simulated 20-year plot one tree's twigs so took the
     top of the tree beside it (height 1 m short of the truth to 6 m), and
