@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import vdt
-from vdt import _core
+from vdt import _core, branches, ground, slicing
 from vdt.synthetic import circle
 
 XY = circle(0.15).sample(1000)
@@ -86,3 +86,16 @@ def test_core_rejects_wrong_dtype_and_non_contiguous_arrays():
         _core.measure_slices(XY, np.array([0, 5], dtype=np.int64))
     with pytest.raises(ValueError, match="shape"):
         _core.measure_slices(np.zeros((10, 3)), np.array([0, 10], dtype=np.int64))
+
+
+@pytest.mark.parametrize("call", [
+    lambda v: vdt.measure_plot(np.zeros((10, 3)), step=v),
+    lambda v: vdt.fit_circle(XY, method="ransac", threshold=v),
+    lambda v: ground.classify_ground(np.zeros((10, 3)), cell=v),
+    lambda v: slicing.components(XY, eps=v),
+    lambda v: branches.extent_along(np.zeros((3, 3)), [0, 0, 0], [1, 0, 0], radius=v),
+])
+@pytest.mark.parametrize("bad", [0.0, -0.1, float("nan"), "0.1", True])
+def test_every_stage_names_a_bad_length_in_the_same_words(call, bad):
+    with pytest.raises(ValueError, match=r"^\w+ must be a positive length in metres( or None)?, got "):
+        call(bad)

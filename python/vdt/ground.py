@@ -29,7 +29,7 @@ import numpy.typing as npt
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from .pointcloud import PointCloud
+from .pointcloud import PointCloud, positive_lengths
 
 __all__ = [
     "DTM",
@@ -86,13 +86,6 @@ def _xyz(cloud: PointCloud | npt.ArrayLike, what: str = "cloud") -> FloatArray:
             "drop them first, e.g. cloud.subset(np.isfinite(cloud.xyz).all(axis=1))"
         )
     return xyz
-
-
-def _positive(name: str, value: float) -> float:
-    v = float(value)
-    if not np.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} must be a positive number of metres, got {value!r}")
-    return v
 
 
 @dataclass(frozen=True)
@@ -296,10 +289,8 @@ def classify_ground(
             parameters, a grid over 100 M cells, a ``max_window`` under three cells.
     """
     xyz = _xyz(cloud, "classify_ground")
-    cell = _positive("cell", cell)
-    max_window = _positive("max_window", max_window)
-    initial_distance = _positive("initial_distance", initial_distance)
-    max_distance = _positive("max_distance", max_distance)
+    positive_lengths(cell=cell, max_window=max_window, initial_distance=initial_distance, max_distance=max_distance)
+    cell, max_window, initial_distance, max_distance = map(float, (cell, max_window, initial_distance, max_distance))
     if not (np.isfinite(slope) and slope >= 0):
         raise ValueError(f"slope must be a non-negative rise over run, got {slope!r}")
     windows = pmf_windows(cell, max_window, growth=growth)
@@ -521,7 +512,8 @@ def dtm(
             "pass use_existing=False or a larger max_window"
         )
     xyz = _xyz(cloud_or_ground_xyz, "dtm")
-    cell = _positive("cell", cell)
+    positive_lengths(cell=cell)
+    cell = float(cell)
     if statistic not in ("mean", "min"):
         raise ValueError(f'dtm: statistic must be "mean" or "min", got {statistic!r}')
     grid = _Grid.around(xyz[:, :2], cell, "dtm")

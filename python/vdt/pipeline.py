@@ -41,7 +41,7 @@ from scipy.spatial import cKDTree
 from . import branches, slicing
 from .export import atomic_path, write_csv
 from .ground import ground_stage, remove_noise
-from .pointcloud import PointCloud
+from .pointcloud import PointCloud, positive_lengths
 from .metrics import branch_metrics, crown_metrics, plot_summary, stem_tilt
 from .segmentation import Stem, claim_round, detect_stems, segment_trees
 from .skeleton import Skeleton, build_skeleton
@@ -456,10 +456,8 @@ def measure_plot(
     """
     from tqdm.auto import tqdm
 
-    for name, v in (("step", step), ("thickness", thickness), ("max_thickness", max_thickness), ("dbh_height", dbh_height), ("voxel", voxel),
-                    ("wood_radius", wood_radius)):
-        if not (isinstance(v, (int, float, np.number)) and np.isfinite(v) and v > 0):
-            raise ValueError(f"{name} must be a positive length in metres, got {v!r}")
+    positive_lengths(step=step, thickness=thickness, max_thickness=max_thickness, dbh_height=dbh_height, voxel=voxel,
+                     wood_radius=wood_radius)
     if not (isinstance(float_gap, (int, float, np.number)) and np.isfinite(float_gap) and float_gap >= 0):
         raise ValueError(f"float_gap must be a length in metres >= 0 (0: no longer jumps), got {float_gap!r}")
     if jobs is not None and (int(jobs) != jobs or jobs < 1):

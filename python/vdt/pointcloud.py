@@ -176,12 +176,24 @@ def cell_share(inverse: npt.NDArray[np.int64], mask: npt.ArrayLike, n_cells: int
     return np.bincount(inverse, np.asarray(mask, dtype=float), n_cells) / np.bincount(inverse, minlength=n_cells)
 
 
-def positive_lengths(**values: float) -> None:
-    """Raise a ``ValueError`` naming the first of ``values`` that is not a
-    positive, finite number of metres."""
+def positive_lengths(*, allow_none: bool = False, **values: Any) -> None:
+    """Raise a ``ValueError`` naming the first of ``values`` (by keyword)
+    that is not a positive, finite number of metres (None passes where
+    ``allow_none``): every stage checks its lengths the same way and says
+    so in the same words.
+
+    Example:
+        >>> positive_lengths(step=0.5, thickness=0.0)
+        Traceback (most recent call last):
+        ...
+        ValueError: thickness must be a positive length in metres, got 0.0
+    """
     for name, v in values.items():
-        if not np.isfinite(v) or v <= 0:
-            raise ValueError(f"{name} must be a positive number of metres, got {v}")
+        if v is None and allow_none:
+            continue
+        number = isinstance(v, (int, float, np.integer, np.floating, np.ndarray)) and not isinstance(v, bool) and np.ndim(v) == 0
+        if not (number and np.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a positive length in metres{' or None' if allow_none else ''}, got {v!r}")
 
 
 def unit_ray(start: npt.ArrayLike, direction: npt.ArrayLike) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:

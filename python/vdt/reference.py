@@ -44,6 +44,7 @@ import numpy.typing as npt
 from scipy.optimize import least_squares
 
 from . import _core
+from .pointcloud import positive_lengths
 from .tape import _as_points
 
 __all__ = [
@@ -225,14 +226,6 @@ def _take_options(method: str, given: dict[str, Any], defaults: dict[str, Any], 
             f"its options are: {valid}"
         )
     return {**defaults, **given}
-
-
-def _positive(name: str, value: Any, allow_none: bool = True) -> None:
-    if value is None and allow_none:
-        return
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be a positive number (metres){' or None' if allow_none else ''}, got {value!r}")
 
 
 def _count(name: str, value: Any, minimum: int = 1) -> None:
@@ -590,7 +583,7 @@ def fit_circle(xy: npt.ArrayLike, method: str = "lm", **options: Any) -> CircleF
         _count("max_iter", opts["max_iter"])
         cx, cy, r, converged = _lm(p, max_iter=opts["max_iter"])
     elif method == "ransac":
-        _positive("threshold", opts["threshold"])
+        positive_lengths(allow_none=True, threshold=opts["threshold"])
         _count("iterations", opts["iterations"])
         _count("max_iter", opts["max_iter"])
         _seed(opts["seed"])
@@ -598,8 +591,7 @@ def fit_circle(xy: npt.ArrayLike, method: str = "lm", **options: Any) -> CircleF
                                                   int(opts["max_iter"]))
         used = p[inl]
     elif method == "hough":
-        for name in ("cell", "r_min", "r_max", "band"):
-            _positive(name, opts[name])
+        positive_lengths(allow_none=True, **{name: opts[name] for name in ("cell", "r_min", "r_max", "band")})
         _count("max_points", opts["max_points"], minimum=3)
         cx, cy, r, n_in, inl, converged = _hough(p, opts["cell"], opts["r_min"], opts["r_max"], opts["band"],
                                                  bool(opts["polish"]), int(opts["max_points"]))
@@ -808,7 +800,7 @@ def fit_cylinder(xyz: npt.ArrayLike, method: str = "lsq", **options: Any) -> Cyl
         u, c, r, converged = _lsq_cylinder(p, u, c, r, int(opts["max_iter"]))
         used = p
     else:
-        _positive("threshold", opts["threshold"])
+        positive_lengths(allow_none=True, threshold=opts["threshold"])
         _count("iterations", opts["iterations"])
         _count("neighbours", opts["neighbours"], minimum=3)
         _seed(opts["seed"])

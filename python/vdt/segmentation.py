@@ -36,7 +36,7 @@ from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
-from .pointcloud import cell_share, points_and_heights, voxelise
+from .pointcloud import cell_share, points_and_heights, positive_lengths, voxelise
 
 __all__ = ["Stem", "StemDetection", "Segmentation", "detect_stems", "segment_trees"]
 
@@ -235,9 +235,7 @@ def detect_stems(
     lo, hi = float(band[0]), float(band[1])
     if not (np.isfinite(lo) and np.isfinite(hi) and 0 <= lo < hi):
         raise ValueError(f"band must be (low, high) heights in metres with 0 <= low < high, got {band}")
-    for name, v in (("cell", cell), ("min_diameter", min_diameter), ("max_diameter", max_diameter)):
-        if not (np.isfinite(v) and v > 0):
-            raise ValueError(f"{name} must be a positive length in metres, got {v}")
+    positive_lengths(cell=cell, min_diameter=min_diameter, max_diameter=max_diameter)
     if not 0.0 <= min_inliers <= 1.0:
         raise ValueError(f"min_inliers must be a fraction in [0, 1], got {min_inliers}")
     params = dict(band=(lo, hi), cell=cell, min_points=min_points, min_diameter=min_diameter,
@@ -402,9 +400,7 @@ def segment_trees(
         ValueError: Bad shapes, NaN, non-positive sizes, a mask of the wrong length.
     """
     p, h = points_and_heights(xyz, height)
-    for name, v in (("voxel", voxel), ("max_gap", max_gap)):
-        if not (np.isfinite(v) and v > 0):
-            raise ValueError(f"{name} must be a positive length in metres, got {v}")
+    positive_lengths(voxel=voxel, max_gap=max_gap)
     if not (np.isfinite(float_gap) and float_gap >= 0):
         raise ValueError(f"float_gap must be a length in metres >= 0 (0: no longer jumps), got {float_gap}")
     if not (np.isfinite(leaf_cost) and leaf_cost >= 1.0):
