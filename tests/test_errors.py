@@ -1,5 +1,7 @@
 """Bad input raises a clear exception naming the problem and the fix."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -99,3 +101,9 @@ def test_core_rejects_wrong_dtype_and_non_contiguous_arrays():
 def test_every_stage_names_a_bad_length_in_the_same_words(call, bad):
     with pytest.raises(ValueError, match=r"^\w+ must be a positive length in metres( or None)?, got "):
         call(bad)
+
+
+def test_the_stubs_cover_every_function_of_the_core():
+    stubs = (Path(vdt.__file__).parent / "_core.pyi").read_text()
+    public = [n for n in dir(_core) if not n.startswith("_") and callable(getattr(_core, n))]
+    assert public and [n for n in public if f"def {n}(" not in stubs] == []

@@ -121,6 +121,20 @@ def majority_vote(
 ) -> npt.NDArray[np.bool_]:
     """Each label replaced ``rounds`` times by the majority of its point's ``k`` nearest neighbours within ``radius`` (ties keep it)."""
 
+def fit_surfaces(
+    points: npt.NDArray[np.float64],
+    offsets: npt.NDArray[np.int64],
+    *,
+    threads: int = 0,
+) -> list[dict[str, Any]]:
+    """Local surface fits of the slices ``points[offsets[k]:offsets[k + 1]]`` (m), on ``threads`` threads (0: all cores).
+
+    ``points`` must be C-contiguous float64 of shape (n, 2) and ``offsets``
+    int64 rising from 0 to ``n``, else ``TypeError`` / ``ValueError``. One
+    dict per slice: ``points`` and ``normals`` (m, 2), ``residuals`` (m,),
+    ``sigma`` (the noise, m) and ``window`` (m).
+    """
+
 def default_params(
     points: npt.NDArray[np.float64],
     *,
