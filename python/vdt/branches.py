@@ -1264,7 +1264,12 @@ def twig_lines(
     tangent = np.gradient(dense, axis=0)
     tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
     on_axis = cKDTree(dense)
-    near = tree.query_ball_point(dense, float(dense_r.max()) + TWIG_THROUGH[1] + 0.05)
+    # every point within reach of the densified axis, from one ball per
+    # eight of its points (each wider by the gap to the next): the balls of
+    # neighbouring points overlap all but a few centimetres
+    centres = dense[np.r_[np.arange(0, len(dense), 8), len(dense) - 1]]
+    pad = float(cKDTree(centres).query(dense)[0].max())
+    near = tree.query_ball_point(centres, float(dense_r.max()) + TWIG_THROUGH[1] + 0.05 + pad)
     cand = np.unique(np.concatenate([np.asarray(n, np.intp) for n in near]))
     if len(cand) == 0:
         return []
@@ -1284,15 +1289,16 @@ def twig_lines(
     n_steps = int(round(span / step))
     cos_lo, cos_hi = np.cos(np.radians(angles[1])), np.cos(np.radians(angles[0]))
     picked = rng.choice(sources, min(starts, len(sources)), replace=False)
-    through_tree, shell_tree = cKDTree(p[through]), cKDTree(p[shell])
+    p_through, p_shell = p[through], p[shell]
+    through_tree, shell_tree = cKDTree(p_through), cKDTree(p_shell)
     ahead = through_tree.query_ball_point(p[picked], TWIG_THROUGH[1] + 0.05)
-    around = shell_tree.query_ball_point(p[picked], span + TWIG_TUBE)
+    around = shell_tree.query_ball_point(p[picked], span + TWIG_TUBE, return_sorted=False)  # only counted: any order
     foot = on_axis.query(p[picked])[1]
     lines: list[tuple[float, int, int, FloatArray]] = []
     for src, nb, sn, k in zip(picked, ahead, around, foot):
         if not nb or len(sn) < 8:
             continue
-        dirs = p[through[rng.choice(np.asarray(nb), min(draws, len(nb)), replace=False)]] - p[src]
+        dirs = p_through[rng.choice(np.asarray(nb), min(draws, len(nb)), replace=False)] - p[src]
         length = np.linalg.norm(dirs, axis=1)
         dirs = dirs[length > 0.05] / length[length > 0.05, None]
         # followed back, the line must meet the branch's axis, at an angle a
@@ -1312,15 +1318,16 @@ def twig_lines(
                     & (cos >= cos_lo) & (cos <= cos_hi)]
         if not len(dirs):
             continue
-        q = p[shell[np.asarray(sn)]] - p[src]
+        q = p_shell[np.asarray(sn)] - p[src]
         along = q @ dirs.T
         in_tube = (np.einsum("ij,ij->i", q, q)[:, None] - along**2 <= TWIG_TUBE**2) & (along >= 0) & (along < span)
-        steps = np.where(in_tube, np.floor(along / step).astype(int), n_steps)
-        filled = np.zeros((n_steps + 1, len(dirs)), bool)
-        filled[steps, np.broadcast_to(np.arange(len(dirs)), steps.shape)] = True
-        cover = filled[:n_steps].sum(axis=0) / n_steps
+        ii, jj = np.nonzero(in_tube)
+        filled = np.zeros((n_steps, len(dirs)), bool)
+        filled[np.floor(along[ii, jj] / step).astype(int), jj] = True
+        cover = filled.sum(axis=0) / n_steps
+        held = np.bincount(jj, minlength=len(dirs))
         for m in np.flatnonzero(cover >= min_cover):
-            lines.append((float(cover[m]), int(in_tube[:, m].sum()), int(src), dirs[m]))
+            lines.append((float(cover[m]), int(held[m]), int(src), dirs[m]))
     lines.sort(key=lambda x: (-x[0], -x[1]))
     taken: list[Twig] = []
     used: set[int] = set()  # the points of the twigs taken: no start of another

@@ -257,8 +257,10 @@ class Slice:
 
 
 def plane_frame(t: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """East and north rotated by the smallest rotation taking up to ``t``
-    (Rodrigues): twist-free, and the identity for a vertical axis."""
+    """The in-plane axes ``(u, v)`` of a slice across the unit direction
+    ``t``: east and north turned by the smallest rotation taking up to
+    ``t`` (Rodrigues), so that slices along a curving axis do not twist
+    and a vertical axis keeps east and north."""
     ez = np.array([0.0, 0.0, 1.0])
     k = np.cross(ez, t)
     sn, c = float(np.linalg.norm(k)), float(t[2])
