@@ -1,5 +1,5 @@
 //! `vdt._core`: the Python face of the `vdt` crate. Each file here mirrors a
-//! module of the core (`tape`, `measurement`, `components`, `circle`, `noise`, `ellipse`, `geometry`, `scanning`, `woodleaf`,
+//! module of the core (`tape`, `measurement`, `components`, `circle`, `noise`, `ellipse`, `geometry`, `outliers`, `scanning`, `woodleaf`,
 //! `errors`) and
 //! only converts.
 
@@ -11,6 +11,7 @@ mod errors;
 mod geometry;
 mod measurement;
 mod noise;
+mod outliers;
 mod scanning;
 mod tape;
 mod woodleaf;
@@ -33,6 +34,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(ellipse::ellipse_foot, m)?)?;
     m.add_function(wrap_pyfunction!(ellipse::fit_ellipse_geometric, m)?)?;
     m.add_function(wrap_pyfunction!(noise::fit_surfaces, m)?)?;
+    m.add_function(wrap_pyfunction!(outliers::mean_neighbour_distances, m)?)?;
     m.add_function(wrap_pyfunction!(scanning::scan, m)?)?;
     m.add_function(wrap_pyfunction!(woodleaf::eigen_features, m)?)?;
     m.add_function(wrap_pyfunction!(woodleaf::majority_vote, m)?)?;

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vdt import PointCloud
+from vdt import PointCloud, _core
 from vdt import ground as G
 from vdt.synthetic import plot
 from vdt.synthetic.trees import MeshResolution
@@ -108,12 +108,21 @@ def test_sor_removes_far_outliers_and_keeps_the_scan() -> None:
     assert len(kept) == mask.sum() and (kept["tag"] == 0).all()
 
 
-def test_sor_chunking_gives_the_same_answer(monkeypatch: pytest.MonkeyPatch) -> None:
-    xyz = np.random.default_rng(2).normal(size=(5000, 3))
-    _, whole = G.remove_noise(PointCloud(xyz))
-    monkeypatch.setattr(G, "_CHUNK", 777)
-    _, chunked = G.remove_noise(PointCloud(xyz))
-    np.testing.assert_array_equal(whole, chunked)
+def test_sor_distances_are_a_kd_trees_on_any_number_of_threads() -> None:
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(2)
+    # dense and sparse parts, a flat patch, and repeated points
+    xyz = np.r_[rng.normal(size=(4000, 3)), 0.01 * rng.normal(size=(2000, 3)) + 5.0,
+                np.c_[rng.uniform(0, 1, (1000, 2)), np.zeros(1000)]]
+    xyz = np.ascontiguousarray(np.r_[xyz, xyz[:300]])
+    want = cKDTree(xyz).query(xyz, k=9)[0][:, 1:].mean(axis=1)
+    for threads in (1, 2):
+        np.testing.assert_allclose(_core.mean_neighbour_distances(xyz, k=8, threads=threads), want, rtol=1e-12, atol=1e-15)
+    twice = np.ascontiguousarray(np.r_[xyz[:50], xyz[:50]])
+    assert (_core.mean_neighbour_distances(twice, k=1) == 0).all()  # a repeat is a neighbour at 0
+    with pytest.raises(ValueError, match="k must be at least 1"):
+        _core.mean_neighbour_distances(xyz, k=0)
 
 
 # -- DTM -------------------------------------------------------------------

@@ -135,6 +135,18 @@ def fit_surfaces(
     ``sigma`` (the noise, m) and ``window`` (m).
     """
 
+def mean_neighbour_distances(
+    points: npt.NDArray[np.float64],
+    *,
+    k: int,
+    threads: int = 0,
+) -> npt.NDArray[np.float64]:
+    """Each point's mean distance (m) to its ``k`` nearest other points (a repeated point counts at distance 0).
+
+    ``points`` must be C-contiguous float64 of shape (n, 3), else ``TypeError``;
+    NaN or inf coordinates or ``k < 1`` raise ``ValueError``. Float64 (n,).
+    """
+
 def default_params(
     points: npt.NDArray[np.float64],
     *,

@@ -29,6 +29,7 @@ import numpy.typing as npt
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from . import _core
 from .pointcloud import PointCloud, positive_lengths
 
 __all__ = [
@@ -182,15 +183,11 @@ def remove_noise(cloud: PointCloud, *, k: int = 8, std_ratio: float = 3.0) -> tu
         raise ValueError(f"remove_noise: std_ratio must be positive, got {std_ratio!r}")
     if len(xyz) <= k:
         raise ValueError(f"remove_noise: {len(xyz)} points but k={k} neighbours asked; pass a smaller k")
-    tree = cKDTree(xyz)
-    mean_d = np.empty(len(xyz))
-    # Chunks keep the (chunk, k+1) distance arrays small for clouds of many millions.
-    for s in range(0, len(xyz), _CHUNK):
-        d, _ = tree.query(xyz[s : s + _CHUNK], k=k + 1, workers=-1)
-        mean_d[s : s + _CHUNK] = d[:, 1:].mean(axis=1)  # column 0 is the point itself
+    # the core's grid, not a k-d tree: on a 6.5 M-point plot 2.5 s against
+    # 8 s on 2 cores, and no tree as large as the points to hold
+    mean_d = _core.mean_neighbour_distances(np.ascontiguousarray(xyz, dtype=np.float64), k=k)
     limit = mean_d.mean() + std_ratio * mean_d.std()
     mask = mean_d <= limit
-    del tree  # before the copy: the tree of a plot holds as much again as its coordinates
     return cloud.subset(mask), mask
 
 

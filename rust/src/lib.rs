@@ -12,9 +12,10 @@
 //! (the physics and the footprint raster), [`measurement`] (regions, contours
 //! and diameters of the raw outcome), [`batch`] (thousands of slices in
 //! parallel). Beside them, [`components`] (a slice split into its pieces by
-//! DBSCAN, for the slicing stage), [`noise`] (local surface fits of a slice) and
-//! [`woodleaf`] (neighbourhood shape features of a 3D cloud, to tell wood
-//! from leaves). All lengths are metres.
+//! DBSCAN, for the slicing stage), [`noise`] (local surface fits of a slice),
+//! [`outliers`] (each point's mean distance to its neighbours, for the ground
+//! stage's noise filter) and [`woodleaf`] (neighbourhood shape features of a
+//! 3D cloud, to tell wood from leaves). All lengths are metres.
 //!
 //! ```
 //! use vdt::{measure_slice, TapeParams};
@@ -40,6 +41,7 @@ pub mod least_squares;
 pub mod measurement;
 pub mod neighbours;
 pub mod noise;
+pub mod outliers;
 pub mod scanning;
 pub mod slice;
 pub mod tape;

@@ -1,7 +1,12 @@
 //! The neighbour search of the crate: a uniform grid of points in `D`
 //! dimensions answering k-nearest and fixed-radius queries, for 2D slices
 //! ([`crate::noise`], [`crate::components`]) and 3D clouds
-//! ([`crate::woodleaf`]).
+//! ([`crate::woodleaf`], [`crate::outliers`]), and the per-point work over
+//! threads those clouds share.
+
+use rayon::prelude::*;
+
+use crate::error::{invalid, Result, VdtError};
 
 /// Most cells of a [`Grid`]: a few tens of megabytes of bin offsets at most;
 /// a wider cloud gets coarser bins.
@@ -116,6 +121,13 @@ impl<const D: usize> Grid<D> {
             grid = Grid::new(pts, bin);
         }
         grid
+    }
+
+    /// The input index of each point, in the grid's order (bin by bin):
+    /// queries made in this order find their neighbours in memory the
+    /// query before them touched.
+    pub(crate) fn order(&self) -> &[usize] {
+        &self.order
     }
 
     /// The mean number of points in the bin of a point.
@@ -267,6 +279,75 @@ impl<const D: usize> Grid<D> {
 /// Nearer first; at equal distances, the lower index first.
 fn by_distance(a: &(f64, usize), b: &(f64, usize)) -> std::cmp::Ordering {
     a.0.total_cmp(&b.0).then(a.1.cmp(&b.1))
+}
+
+/// Checks a 3D cloud and a neighbourhood for [`cloud_grid`]'s queries:
+/// finite coordinates, a positive `radius` (or infinity), `k >= 1`.
+pub(crate) fn check_cloud(points: &[[f64; 3]], radius: f64, k: usize) -> Result<()> {
+    if let Some(i) = points.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
+        return Err(invalid(format!(
+            "point {i} has a NaN or infinite coordinate ({:?}); drop such points first",
+            points[i]
+        )));
+    }
+    if radius.is_nan() || radius <= 0.0 {
+        return Err(invalid(format!(
+            "radius must be a positive length in metres (or infinity), got {radius}"
+        )));
+    }
+    if k == 0 {
+        return Err(invalid("k must be at least 1 neighbour"));
+    }
+    Ok(())
+}
+
+/// Points in a bin (weighted by point) above which [`cloud_grid`] halves
+/// the bins: about this many balances the bins visited against the
+/// distances computed.
+const CROWDED_BIN: f64 = 24.0;
+
+/// The neighbour grid: bins of about `radius`, so that a query looks at
+/// 3 x 3 x 3 bins, or narrower if a bin of the cloud's box would hold many
+/// more than `k` points (a wide radius, or none); then halved (up to three
+/// times) while the bins are crowded.
+pub(crate) fn cloud_grid(points: &[[f64; 3]], radius: f64, k: usize) -> Grid<3> {
+    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    for p in points {
+        for a in 0..3 {
+            lo[a] = lo[a].min(p[a]);
+            hi[a] = hi[a].max(p[a]);
+        }
+    }
+    let widest = (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max);
+    // A flat or thin cloud counts as a slab a thousandth of its width thick.
+    let volume: f64 = (0..3).map(|a| (hi[a] - lo[a]).max(1e-3 * widest)).product();
+    let spread = 0.5 * (volume * k as f64 / points.len().max(1) as f64).cbrt();
+    Grid::uncrowded(points, radius.min(spread), CROWDED_BIN, 3)
+}
+
+/// `f(buffer, i)` for `i = 0..n` in order, on `threads` threads (`0` = all
+/// cores), each thread with its own neighbour buffer.
+pub(crate) fn per_point<T: Send>(
+    n: usize,
+    threads: usize,
+    f: impl Fn(&mut Vec<(f64, usize)>, usize) -> T + Sync,
+) -> Result<Vec<T>> {
+    if threads == 1 || n < 2 {
+        let mut nb = Vec::new();
+        return Ok((0..n).map(|i| f(&mut nb, i)).collect());
+    }
+    // A pool per call: nothing global survives into a forked child process.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| VdtError::Internal(format!("cannot start {threads} threads: {e}")))?;
+    Ok(pool.install(|| {
+        (0..n)
+            .into_par_iter()
+            .with_min_len(256)
+            .map_init(Vec::new, |nb, i| f(nb, i))
+            .collect()
+    }))
 }
 
 #[cfg(test)]

@@ -20,10 +20,9 @@
 //! depend on their number. All lengths are metres.
 
 use nalgebra::{Matrix3, SymmetricEigen};
-use rayon::prelude::*;
 
 use crate::error::{invalid, Result, VdtError};
-use crate::neighbours::Grid;
+use crate::neighbours::{check_cloud, cloud_grid, per_point};
 
 /// The features of a neighbourhood without shape: (linearity, planarity,
 /// scattering, verticality).
@@ -65,8 +64,8 @@ pub struct Features {
 /// assert!(f.planarity[310] > 0.99 && f.verticality[310] < 1e-6);
 /// ```
 pub fn eigen_features(points: &[[f64; 3]], radius: f64, k: usize, threads: usize) -> Result<Features> {
-    check(points, radius, k)?;
-    let grid = grid_for(points, radius, k);
+    check_cloud(points, radius, k)?;
+    let grid = cloud_grid(points, radius, k);
     let shapes = per_point(points.len(), threads, |nb, i| {
         grid.neighbours_within(&points[i], k, radius, nb);
         shape(points, nb).ok_or_else(|| {
@@ -107,7 +106,7 @@ pub fn majority_vote(
     rounds: usize,
     threads: usize,
 ) -> Result<Vec<bool>> {
-    check(points, radius, k)?;
+    check_cloud(points, radius, k)?;
     if labels.len() != points.len() {
         return Err(invalid(format!(
             "{} labels for {} points; give one label per point",
@@ -119,7 +118,7 @@ pub fn majority_vote(
     if rounds == 0 || points.is_empty() {
         return Ok(lab);
     }
-    let grid = grid_for(points, radius, k);
+    let grid = cloud_grid(points, radius, k);
     // Neighbours are searched again every round rather than kept: a million
     // points' lists of up to `k` neighbours would hold hundreds of megabytes,
     // and a round's search costs well under a second.
@@ -136,73 +135,6 @@ pub fn majority_vote(
         })?;
     }
     Ok(lab)
-}
-
-fn check(points: &[[f64; 3]], radius: f64, k: usize) -> Result<()> {
-    if let Some(i) = points.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
-        return Err(invalid(format!(
-            "point {i} has a NaN or infinite coordinate ({:?}); drop such points first",
-            points[i]
-        )));
-    }
-    if radius.is_nan() || radius <= 0.0 {
-        return Err(invalid(format!(
-            "radius must be a positive length in metres (or infinity), got {radius}"
-        )));
-    }
-    if k == 0 {
-        return Err(invalid("k must be at least 1 neighbour"));
-    }
-    Ok(())
-}
-
-/// Points in a bin (weighted by point) above which [`grid_for`] halves
-/// the bins: about this many balances the bins visited against the
-/// distances computed.
-const CROWDED_BIN: f64 = 24.0;
-
-/// The neighbour grid: bins of about `radius`, so that a query looks at
-/// 3 x 3 x 3 bins, or narrower if a bin of the cloud's box would hold many
-/// more than `k` points (a wide radius, or none); then halved (up to three
-/// times) while the bins are crowded.
-fn grid_for(points: &[[f64; 3]], radius: f64, k: usize) -> Grid<3> {
-    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-    for p in points {
-        for a in 0..3 {
-            lo[a] = lo[a].min(p[a]);
-            hi[a] = hi[a].max(p[a]);
-        }
-    }
-    let widest = (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max);
-    // A flat or thin cloud counts as a slab a thousandth of its width thick.
-    let volume: f64 = (0..3).map(|a| (hi[a] - lo[a]).max(1e-3 * widest)).product();
-    let spread = 0.5 * (volume * k as f64 / points.len().max(1) as f64).cbrt();
-    Grid::uncrowded(points, radius.min(spread), CROWDED_BIN, 3)
-}
-
-/// `f(buffer, i)` for `i = 0..n` in order, on `threads` threads (`0` = all
-/// cores), each thread with its own neighbour buffer.
-fn per_point<T: Send>(
-    n: usize,
-    threads: usize,
-    f: impl Fn(&mut Vec<(f64, usize)>, usize) -> T + Sync,
-) -> Result<Vec<T>> {
-    if threads == 1 || n < 2 {
-        let mut nb = Vec::new();
-        return Ok((0..n).map(|i| f(&mut nb, i)).collect());
-    }
-    // A pool per call: nothing global survives into a forked child process.
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| VdtError::Internal(format!("cannot start {threads} threads: {e}")))?;
-    Ok(pool.install(|| {
-        (0..n)
-            .into_par_iter()
-            .with_min_len(256)
-            .map_init(Vec::new, |nb, i| f(nb, i))
-            .collect()
-    }))
 }
 
 /// The features of the neighbourhood `nb` (indices into `points`); `None` if
@@ -251,6 +183,7 @@ fn shape(points: &[[f64; 3]], nb: &[(f64, usize)]) -> Option<[f64; 4]> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::neighbours::Grid;
 
     /// A small deterministic generator (no dependency for tests).
     struct Lcg(u64);
