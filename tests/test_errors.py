@@ -107,3 +107,12 @@ def test_the_stubs_cover_every_function_of_the_core():
     stubs = (Path(vdt.__file__).parent / "_core.pyi").read_text()
     public = [n for n in dir(_core) if not n.startswith("_") and callable(getattr(_core, n))]
     assert public and [n for n in public if f"def {n}(" not in stubs] == []
+
+
+def test_pointcloud_docstring_examples_run() -> None:
+    import doctest
+
+    from vdt import pointcloud
+
+    failed, tried = doctest.testmod(pointcloud, raise_on_error=False, verbose=False)
+    assert tried >= 1 and failed == 0

@@ -183,8 +183,8 @@ def remove_noise(cloud: PointCloud, *, k: int = 8, std_ratio: float = 3.0) -> tu
         raise ValueError(f"remove_noise: std_ratio must be positive, got {std_ratio!r}")
     if len(xyz) <= k:
         raise ValueError(f"remove_noise: {len(xyz)} points but k={k} neighbours asked; pass a smaller k")
-    # the core's grid, not a k-d tree: on a 6.5 M-point plot 2.5 s against
-    # 8 s on 2 cores, and no tree as large as the points to hold
+    # the core's grid rather than scipy's k-d tree: the same distances, on a
+    # 6.5 M-point plot in 8 s against 14 s on 2 cores
     mean_d = _core.mean_neighbour_distances(np.ascontiguousarray(xyz, dtype=np.float64), k=k)
     limit = mean_d.mean() + std_ratio * mean_d.std()
     mask = mean_d <= limit

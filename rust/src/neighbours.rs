@@ -118,16 +118,12 @@ impl<const D: usize> Grid<D> {
                 break;
             }
             bin *= 0.5;
+            // the old grid goes first: two of a plot's grids at once would
+            // hold twice its points
+            drop(grid);
             grid = Grid::new(pts, bin);
         }
         grid
-    }
-
-    /// The input index of each point, in the grid's order (bin by bin):
-    /// queries made in this order find their neighbours in memory the
-    /// query before them touched.
-    pub(crate) fn order(&self) -> &[usize] {
-        &self.order
     }
 
     /// The mean number of points in the bin of a point.

@@ -35,10 +35,7 @@ pub fn mean_neighbour_distances(points: &[[f64; 3]], k: usize, threads: usize) -
         return Ok(Vec::new());
     }
     let grid = cloud_grid(points, f64::INFINITY, k + 1);
-    // in the grid's order, bin by bin, then back to the input's
-    let order = grid.order();
-    let by_bin = per_point(points.len(), threads, |nb, m| {
-        let i = order[m];
+    per_point(points.len(), threads, |nb, i| {
         grid.nearest(&points[i], k + 1, nb);
         // the point itself is one of the nearest, at distance 0: leave out
         // its own entry, not a duplicate's
@@ -54,12 +51,7 @@ pub fn mean_neighbour_distances(points: &[[f64; 3]], k: usize, threads: usize) -
         } else {
             sum / n as f64
         }
-    })?;
-    let mut out = vec![0.0; points.len()];
-    for (&i, d) in order.iter().zip(by_bin) {
-        out[i] = d;
-    }
-    Ok(out)
+    })
 }
 
 #[cfg(test)]
