@@ -507,8 +507,8 @@ def top_line(centres: npt.ArrayLike, radii: npt.ArrayLike, *,
 
 
 def piece_at(kd: Any, c_pred: FloatArray, t: FloatArray, u: FloatArray, v: FloatArray, r: float, thickness: float,
-              widest: float, narrowest: float) -> tuple[FloatArray, npt.NDArray[np.intp], npt.NDArray[np.intp], FloatArray,
-                                                        float, float] | None:
+             widest: float, narrowest: float) -> tuple[FloatArray, npt.NDArray[np.intp], npt.NDArray[np.intp], FloatArray,
+                                                       float, float] | None:
     """:func:`track`'s slab at ``c_pred`` across ``t`` and the piece it
     follows there: the slab's points in the frame ``(u, v)``, their rows
     of ``kd``'s points, the piece (indices into those), its centre and
@@ -635,7 +635,7 @@ def track(
         found = None
         for th in thicknesses:
             found = piece_at(kd, c_pred, t, u, v, r, th, min(max_growth * r, max_radius, max_widening * min(recent)),
-                              r / max_shrink)
+                             r / max_shrink)
             if found is not None:
                 break
         if found is None:

@@ -16,7 +16,7 @@
 //! no shape: linearity 0, planarity 0, scattering 1, verticality 0.
 //!
 //! Neighbours come from the crate's one neighbour search (the grid of
-//! [`crate::noise`]); the work is spread over threads, and the results do not
+//! [`crate::neighbours`]); the work is spread over threads, and the results do not
 //! depend on their number. All lengths are metres.
 
 use nalgebra::{Matrix3, SymmetricEigen};
