@@ -24,6 +24,24 @@ use pyo3::prelude::*;
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
+/// Runs `work` with the GIL released, then gives the memory it freed on
+/// this thread back to the system.
+///
+/// mimalloc returns freed pages to the system only later, from its own
+/// allocations on the same thread, and the Python thread that called a
+/// whole-cloud function makes few: without this, the noise filter's grid
+/// of a 5.75 M-point plot stayed resident for the rest of the run (250 MB,
+/// the pipeline's peak 1,000 MB instead of 770). Once per call, not per
+/// slice, so it costs nothing measurable.
+pub(crate) fn detach_and_release<T: Send>(py: Python<'_>, work: impl FnOnce() -> T + Send) -> T {
+    py.detach(|| {
+        let out = work();
+        // SAFETY: mi_collect only walks this thread's own mimalloc heap.
+        unsafe { libmimalloc_sys::mi_collect(true) };
+        out
+    })
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(tape::measure_slices, m)?)?;

@@ -36,7 +36,7 @@ pub fn fit_surfaces<'py>(
         return Err(wrong_value("offsets must rise from 0 to the number of points"));
     }
     let offs: Vec<usize> = offs.iter().map(|&o| o as usize).collect();
-    let fits = py.detach(|| {
+    let fits = crate::detach_and_release(py, || {
         let one = |k: usize| vdt::noise::fit_surface(&pairs[offs[k]..offs[k + 1]]);
         let n = offs.len() - 1;
         if threads == 1 || n <= 1 {

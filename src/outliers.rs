@@ -22,8 +22,7 @@ pub fn mean_neighbour_distances<'py>(
     let points = arrays::points::<3>(points)?;
     let ro = points.readonly();
     let (xyz, _) = ro.as_slice()?.as_chunks::<3>();
-    let d = py
-        .detach(|| vdt::outliers::mean_neighbour_distances(xyz, k, threads))
-        .map_err(to_py)?;
+    let d =
+        crate::detach_and_release(py, || vdt::outliers::mean_neighbour_distances(xyz, k, threads)).map_err(to_py)?;
     Ok(Array1::from_vec(d).into_pyarray(py))
 }

@@ -69,22 +69,21 @@ pub fn scan<'py>(
         mixed_pixels,
         seed,
     };
-    let scans = py
-        .detach(|| -> vdt::Result<Vec<_>> {
-            let scene = Scene::new(v, t, object.as_deref())?;
-            o.iter()
-                .enumerate()
-                .map(|(k, origin)| {
-                    let s = ScanSettings {
-                        origin: *origin,
-                        seed: seed.wrapping_add(k as u64),
-                        ..base.clone()
-                    };
-                    scan_one(&scene, &s, threads)
-                })
-                .collect()
-        })
-        .map_err(to_py)?;
+    let scans = crate::detach_and_release(py, || -> vdt::Result<Vec<_>> {
+        let scene = Scene::new(v, t, object.as_deref())?;
+        o.iter()
+            .enumerate()
+            .map(|(k, origin)| {
+                let s = ScanSettings {
+                    origin: *origin,
+                    seed: seed.wrapping_add(k as u64),
+                    ..base.clone()
+                };
+                scan_one(&scene, &s, threads)
+            })
+            .collect()
+    })
+    .map_err(to_py)?;
     let out = PyList::empty(py);
     for r in scans {
         let d = PyDict::new(py);

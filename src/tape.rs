@@ -109,9 +109,8 @@ pub fn measure_slices<'py>(
             ..base.clone()
         })
         .collect();
-    let results = py
-        .detach(|| vdt::measure_slices_each(pairs, &offs, &params, threads))
-        .map_err(to_py)?;
+    let results =
+        crate::detach_and_release(py, || vdt::measure_slices_each(pairs, &offs, &params, threads)).map_err(to_py)?;
     let out = PyList::empty(py);
     for r in results {
         match r {

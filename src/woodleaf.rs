@@ -26,9 +26,7 @@ pub fn eigen_features<'py>(
     let points = arrays::points::<3>(points)?;
     let ro = points.readonly();
     let (xyz, _) = ro.as_slice()?.as_chunks::<3>();
-    let f = py
-        .detach(|| vdt::woodleaf::eigen_features(xyz, radius, k, threads))
-        .map_err(to_py)?;
+    let f = crate::detach_and_release(py, || vdt::woodleaf::eigen_features(xyz, radius, k, threads)).map_err(to_py)?;
     let d = PyDict::new(py);
     d.set_item("linearity", Array1::from_vec(f.linearity).into_pyarray(py))?;
     d.set_item("planarity", Array1::from_vec(f.planarity).into_pyarray(py))?;
@@ -58,8 +56,9 @@ pub fn majority_vote<'py>(
     let (ro, lro) = (points.readonly(), labels.readonly());
     let (xyz, _) = ro.as_slice()?.as_chunks::<3>();
     let lab = lro.as_slice()?;
-    let out = py
-        .detach(|| vdt::woodleaf::majority_vote(xyz, lab, radius, k, rounds, threads))
-        .map_err(to_py)?;
+    let out = crate::detach_and_release(py, || {
+        vdt::woodleaf::majority_vote(xyz, lab, radius, k, rounds, threads)
+    })
+    .map_err(to_py)?;
     Ok(Array1::from_vec(out).into_pyarray(py))
 }

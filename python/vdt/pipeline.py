@@ -524,6 +524,7 @@ def measure_plot(
         params["woodleaf"] = {k: v for k, v in wl.params.items() if k != "timings"}
         params["woodleaf"]["path_threshold"] = PATH_WOOD_THRESHOLD
         del wl
+    del above
     t = stage("woodleaf", t)
 
     det = detect_stems(xyz, height, band=band, seed=seed)
@@ -570,13 +571,19 @@ def measure_plot(
         timings["branch_reach"] = round(time.perf_counter() - t_reach, 3)
     del path_wood
     params["detection"], params["segmentation"] = det.params, seg.params
+    # the ground stage's cloud (with its attributes) and the segmentation's
+    # per-point arrays are a plot's worth each, and the points measured from
+    # here on are a new array: kept, they had raised the peak memory of a
+    # 5.75 M-point plot by 180 MB
+    dtm, unassigned = g.dtm, seg.unassigned
+    del g, seg
     wood &= tree_of > 0
     # the outlier filter is there for the ground's sake; sparse twig tips and
     # crown tops it dropped still belong to the tree they touch
-    dropped_tree = _reattach(dropped_xyz, xyz, tree_of, g.dtm, reach=2.0 * voxel)
+    dropped_tree = _reattach(dropped_xyz, xyz, tree_of, dtm, reach=2.0 * voxel)
     # a crown's outermost leaves are the filter's outliers most of all
     claims = crown_of is not tree_of
-    dropped_crown = _reattach(dropped_xyz, xyz, crown_of, g.dtm, reach=2.0 * voxel) if claims else dropped_tree
+    dropped_crown = _reattach(dropped_xyz, xyz, crown_of, dtm, reach=2.0 * voxel) if claims else dropped_tree
     params["segmentation"]["n_reattached"] = int((dropped_tree > 0).sum())
     # and they are the tree's points from here on: a stem's top among the
     # leaves is a few points per slab, many of them alone (on three
@@ -585,10 +592,11 @@ def measure_plot(
     # tops within 0.5 m, against 70 % with them)
     back = np.flatnonzero((dropped_tree > 0) | (dropped_crown > 0))
     point_idx = np.r_[kept_idx, dropped_idx[back]]  # each measured point's row of the input
+    del kept_idx, dropped_idx
     if len(back):
         bx = dropped_xyz[back]
         xyz = np.vstack([xyz, bx])
-        height = np.r_[height, bx[:, 2] - g.dtm.height(bx[:, 0], bx[:, 1])]
+        height = np.r_[height, bx[:, 2] - dtm.height(bx[:, 0], bx[:, 1])]
         wood = np.r_[wood, np.zeros(len(back), bool)]
         tree_of = np.r_[tree_of, dropped_tree[back]]
         crown_of = np.r_[crown_of, dropped_crown[back]] if claims else tree_of
@@ -624,8 +632,8 @@ def measure_plot(
 
     rejected = pd.DataFrame(
         [{"kind": "stem_candidate", **r} for r in det.rejected] + [{"kind": "short", **r} for r in short]
-        + [{"kind": "unassigned", **r} for r in seg.unassigned],
-        columns=["kind", "x", "y", "n_points", "reason"] + (["z_min", "z_max"] if seg.unassigned else []),
+        + [{"kind": "unassigned", **r} for r in unassigned],
+        columns=["kind", "x", "y", "n_points", "reason"] + (["z_min", "z_max"] if unassigned else []),
     )
     if len(rejected):
         rejected["x"] += offset[0]
