@@ -563,6 +563,29 @@ def test_a_stems_top_is_followed_through_a_gap_into_the_leaves_round_it() -> Non
     assert len(_stem_top(cKDTree(pts), nodes[:2], 0.5, 0.05, 0.2)) == 0
 
 
+def test_a_stems_top_is_followed_through_the_noise_filters_outliers() -> None:
+    """An upper stem seen in glimpses, most of whose points the noise
+    filter set aside: its top's seeds are the kept points along it up to
+    its end, found only with the outliers' help, and never an outlier."""
+    from vdt.pipeline import _top_seeds
+
+    rng = np.random.default_rng(6)
+    stem = _tube(rng, [0.0, 0.0, 0.0], [0, 0, 1], 0.06, 9.0, 60000)
+    low, high = stem[stem[:, 2] < 5.0], stem[stem[:, 2] >= 5.0]
+    # above 5 m the filter kept two glimpses, a quarter of a metre each
+    glimpse = ((high[:, 2] >= 7.0) & (high[:, 2] < 7.25)) | ((high[:, 2] >= 8.5) & (high[:, 2] < 8.75))
+    kept_high, outliers = high[glimpse], high[~glimpse]
+    ground = np.c_[rng.uniform(-3, 3, (2000, 2)), np.zeros(2000)]
+    xyz = np.vstack([ground, low, kept_high])
+    free = np.arange(len(ground), len(xyz))
+    nodes = {1: [(z, np.array([0.0, 0.0, z]), 0.06) for z in (3.5, 4.0, 4.5)]}
+    alone = _top_seeds(nodes, xyz, free, None, 0.5, 0.05, 0.2)[1]
+    helped = _top_seeds(nodes, xyz, free, outliers, 0.5, 0.05, 0.2)[1]
+    assert helped.max() < len(xyz) and np.isin(helped, free).all()  # rows of the kept points only
+    assert xyz[alone, 2].max() < 5.5  # two metres without a kept point: the track stops
+    assert xyz[helped, 2].max() > 8.5  # both glimpses, the last 0.25 m below the end at 9 m
+    assert xyz[helped[xyz[helped, 2] > 5.0], 2].min() >= 7.0
+
 def test_a_stump_left_out_does_not_take_the_traced_trees_branches(branched_tree) -> None:
     """A 1.8 m stump is detected as a stem and left out as short. The
     traced branches that seed the second segmentation are the kept tree's,

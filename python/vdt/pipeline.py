@@ -544,10 +544,25 @@ def measure_plot(
             first = _slice_trees(stems, tree_of, xyz, height, wood & (tree_of > 0), offset, slice_options,
                                  show, "branches", crowns=False)
             reach, twigs = _traced_reach(first, xyz, np.flatnonzero(~g.ground), branch_step, step, thickness,
-                                         max_thickness, seed)
+                                         max_thickness, seed, outliers=dropped_xyz)
             # the segmentation knows the trees by their stems' detected ids,
             # which a stump left out before them no longer matches
             known = {detected[tree_id - 1]: rows for tree_id, rows in reach.items()}
+            again = segment_trees(xyz, height, det, exclude=g.ground, wood=path_wood, leaf_cost=leaf_cost,
+                                  voxel=voxel, max_gap=max_gap, float_gap=float_gap, known=known)
+            # the crowns so mended give many a stem more of its upper part:
+            # its top, followed on from there, seeds a third segmentation
+            # (20-year plots: heights within 0.2 m 73 to 77 %, see _top_seeds)
+            again_stems, again_of, _, again_detected = _drop_short(det.stems, again.tree_id, height, min_tree_height)
+            bx, bh, bw, (b_of,), _, _ = _outliers_back(xyz, height, wood & (again_of > 0), [again_of], dropped_xyz,
+                                                       g.dtm, voxel)
+            stems_again = _slice_trees(again_stems, b_of, bx, bh, bw, offset, {**slice_options, "branch_step": None},
+                                       show, "stem tops", crowns=False)
+            del bx, bh, bw, b_of
+            for tree_id, top in _top_seeds(_stem_nodes(stems_again[2]), xyz, np.flatnonzero(~g.ground), dropped_xyz,
+                                           step, thickness, max_thickness).items():
+                d = again_detected[tree_id - 1]
+                known[d] = np.union1d(known.get(d, np.zeros(0, np.intp)), top)
             again = segment_trees(xyz, height, det, exclude=g.ground, wood=path_wood, leaf_cost=leaf_cost,
                                   voxel=voxel, max_gap=max_gap, float_gap=float_gap, known=known)
             # the twigs claim the leaves round them for the crowns only: the
@@ -565,7 +580,7 @@ def measure_plot(
             seg, (stems, tree_of, short, _), crown_of = again, kept, new_id[claimed]
             params["branch_reach"] = {"n_known": seg.params["n_known"], "n_trees": len(known),
                                       "n_twig_points": int(sum(map(len, twigs.values()))), "n_claimed": n_claimed}
-            del first, reach, twigs, known, again, claimed, kept
+            del first, reach, twigs, known, again, claimed, kept, stems_again, again_of
         except Exception as e:  # the crowns stay as the first segmentation gave them; the run goes on
             params["branch_reach"] = {"error": f"crowns not mended by the traced branches: {type(e).__name__}: {e}"}
         timings["branch_reach"] = round(time.perf_counter() - t_reach, 3)
@@ -578,28 +593,14 @@ def measure_plot(
     dtm, unassigned = g.dtm, seg.unassigned
     del g, seg
     wood &= tree_of > 0
-    # the outlier filter is there for the ground's sake; sparse twig tips and
-    # crown tops it dropped still belong to the tree they touch
-    dropped_tree = _reattach(dropped_xyz, xyz, tree_of, dtm, reach=2.0 * voxel)
-    # a crown's outermost leaves are the filter's outliers most of all
+    # the noise filter's outliers that touch a tree are its points from here
+    # on, its crown's too (a crown's outermost leaves are outliers most of all)
     claims = crown_of is not tree_of
-    dropped_crown = _reattach(dropped_xyz, xyz, crown_of, dtm, reach=2.0 * voxel) if claims else dropped_tree
-    params["segmentation"]["n_reattached"] = int((dropped_tree > 0).sum())
-    # and they are the tree's points from here on: a stem's top among the
-    # leaves is a few points per slab, many of them alone (on three
-    # simulated 20-year plots the filter took 120,000 to 134,000 points of
-    # trees, and without them the stems' last tries reached 50 % of the
-    # tops within 0.5 m, against 70 % with them)
-    back = np.flatnonzero((dropped_tree > 0) | (dropped_crown > 0))
+    xyz, height, wood, labels, back, params["segmentation"]["n_reattached"] = _outliers_back(
+        xyz, height, wood, [tree_of, crown_of] if claims else [tree_of], dropped_xyz, dtm, voxel)
+    tree_of, crown_of = labels[0], labels[-1]
     point_idx = np.r_[kept_idx, dropped_idx[back]]  # each measured point's row of the input
-    del kept_idx, dropped_idx
-    if len(back):
-        bx = dropped_xyz[back]
-        xyz = np.vstack([xyz, bx])
-        height = np.r_[height, bx[:, 2] - dtm.height(bx[:, 0], bx[:, 1])]
-        wood = np.r_[wood, np.zeros(len(back), bool)]
-        tree_of = np.r_[tree_of, dropped_tree[back]]
-        crown_of = np.r_[crown_of, dropped_crown[back]] if claims else tree_of
+    del kept_idx, dropped_idx, labels
     t = stage("segmentation", t)
 
     # --- per tree: axis, slices, components -----------------------------
@@ -718,6 +719,7 @@ def _slice_trees(stems: list[Stem], tree_of: npt.NDArray[np.int32], xyz: FloatAr
 
 def _traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.intp], branch_step: float,
                   stem_step: float, thickness: float, max_thickness: float, seed: int = 0,
+                  outliers: FloatArray | None = None,
                   ) -> tuple[dict[int, npt.NDArray[np.intp]], dict[int, npt.NDArray[np.intp]]]:
     """The points each tree's traced branches and stem reach (``first``: a
     :func:`_slice_trees` with branch tracing), as seeds of a second
@@ -735,9 +737,10 @@ def _traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.
     80 %); a third segmentation from the second's branches added one
     10-year width in 30 for a quarter more time.
 
-    The stem's are its top (:func:`_stem_top`): where a taller neighbour's
-    crown reaches over a tree's upper stem, the first segmentation gives
-    the neighbour the stem and the leaves round its top.
+    The stem's are its top (:func:`_top_seeds`, through the noise filter's
+    ``outliers`` too): where a taller neighbour's crown reaches over a
+    tree's upper stem, the first segmentation gives the neighbour the stem
+    and the leaves round its top.
 
     The twigs are those of the branches not passing another tree's stem
     (:func:`vdt.branches.passing_traces`), along their followed part
@@ -755,10 +758,8 @@ def _traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.
             continue
         known.setdefault(b["tree_id"], []).extend(pieces.get((b["tree_id"], b["branch_id"]), []))
         twigs.setdefault(b["tree_id"], []).extend(free[t.points] for t in found)
-    for tree_id, stem_nodes in nodes.items():
-        top = _stem_top(kd, stem_nodes, stem_step, thickness, max_thickness)
-        if len(top):
-            known.setdefault(tree_id, []).append(free[top])
+    for tree_id, top in _top_seeds(nodes, xyz, free, outliers, stem_step, thickness, max_thickness).items():
+        known.setdefault(tree_id, []).append(top)
     return ({t: np.unique(np.concatenate(v)) for t, v in known.items() if v},
             {t: np.unique(np.concatenate(v)) for t, v in twigs.items() if v})
 
@@ -880,6 +881,57 @@ def _near_a_stem(p: FloatArray, stems: list[FloatArray], clearance: float) -> bo
 #: How far (m) above the last ring of a stem, and how far round its line,
 #: the points of a crown's top reach (:func:`_stem_top`).
 CROWN_TOP_LENGTH, CROWN_TOP_RADIUS = 0.6, 0.15
+
+
+def _top_seeds(nodes: dict[int, list[tuple[float, FloatArray, float]]], xyz: FloatArray, free: npt.NDArray[np.intp],
+               outliers: FloatArray | None, step: float, thickness: float, max_thickness: float,
+               ) -> dict[int, npt.NDArray[np.intp]]:
+    """Each tree's stem top (:func:`_stem_top`, from its sections ``nodes``,
+    by tree id) followed through the plot's points ``free`` (rows of
+    ``xyz``) and the noise filter's ``outliers``, as rows of ``xyz``: seeds
+    of a segmentation, which knows no outliers. A stem's top among the
+    leaves is a few points per slab, many of them the filter's: on three
+    simulated 20-year plots, with them and a third segmentation from the
+    stems the second one gives (:func:`measure_plot`), 23 instead of 21
+    heights of 30 within 0.2 m (mean error 0.44 to 0.32 m) and 25 instead
+    of 23 stems measured to within 0.5 m of their tops."""
+    rows, pts = free, xyz[free]
+    if outliers is not None and len(outliers):
+        rows = np.r_[free, len(xyz) + np.arange(len(outliers))]
+        pts = np.vstack([pts, outliers])
+    kd = cKDTree(pts)
+    out = {}
+    for tree_id, stem_nodes in nodes.items():
+        top = rows[_stem_top(kd, stem_nodes, step, thickness, max_thickness)]
+        top = top[top < len(xyz)]
+        if len(top):
+            out[tree_id] = top
+    return out
+
+
+def _outliers_back(xyz: FloatArray, height: FloatArray, wood: npt.NDArray[np.bool_],
+                   labels: list[npt.NDArray[np.int32]], outliers: FloatArray, dtm: Any, voxel: float,
+                   ) -> tuple[FloatArray, FloatArray, npt.NDArray[np.bool_], list[npt.NDArray[np.int32]],
+                              npt.NDArray[np.intp], int]:
+    """The noise filter's ``outliers`` that touch a tree (:func:`_reattach`,
+    within two voxels) taken back: the filter is there for the ground's
+    sake, and sparse twig tips and crown tops are many of its outliers (on
+    three simulated 20-year plots it took 120,000 to 134,000 points of
+    trees, and without them the stems' last tries reached 50 % of the tops
+    within 0.5 m, against 70 % with them). Each of ``labels`` (per-point
+    tree ids of ``xyz``) gives the outliers its trees; those any of them
+    gives a tree are appended to ``xyz``, ``height`` (above ``dtm``),
+    ``wood`` (as leaves) and every label array. Returns the four, the
+    outliers' rows taken back, and how many the first labels gave a tree."""
+    got = [_reattach(outliers, xyz, lab, dtm, reach=2.0 * voxel) for lab in labels]
+    back = np.flatnonzero(np.any([g > 0 for g in got], axis=0)) if got else np.zeros(0, np.intp)
+    n_first = int((got[0] > 0).sum()) if got else 0
+    if not len(back):
+        return xyz, height, wood, labels, back, n_first
+    bx = outliers[back]
+    return (np.vstack([xyz, bx]), np.r_[height, bx[:, 2] - dtm.height(bx[:, 0], bx[:, 1])],
+            np.r_[wood, np.zeros(len(back), bool)], [np.r_[lab, g[back]] for lab, g in zip(labels, got)], back,
+            n_first)
 
 
 def _stem_top(kd: cKDTree, nodes: list[tuple[float, FloatArray, float]], step: float, thickness: float,
