@@ -426,17 +426,22 @@ def measure_plot(
             from 53 / 60 / 67 % (N-S) and 70 / 47 / 37 % (E-W) to 73 / 73
             / 80 % and 83 / 70 / 57 % at 5 / 10 / 20 years, heights within
             0.2 m at 10 years from 73 to 80 %. So does each stem's top,
-            followed on through the plot's points with the leaves round
-            it: 10-year heights within 0.2 m from 72 to 83 % (but 20-year
-            from 80 to 73 %, see ``benches/RESULTS.md``). And each traced
+            followed on through the plot's points and the noise filter's
+            outliers with the leaves round it: 10-year heights within 0.2
+            m from 72 to 83 % (but 20-year from 80 to 73 %, see
+            ``benches/RESULTS.md``). The stems that segmentation gives are
+            followed again, and their tops seed a third: over 90 trees per
+            age, heights within 0.2 m 93 to 96 % at 10 years and 70 to
+            77 % at 20, stems measured to within 0.5 m of their tops 74
+            to 81 % at 20, for about a sixth more time. And each traced
             branch's twigs (:func:`vdt.branches.twig_lines`) claim the
             leaves within 0.3 m of them for the tree's crown
             (:func:`vdt.segmentation.claim_round`): over 30 trees per age,
             the widths' mean errors fall from 0.19 / 0.28 / 0.27 m to 0.15
             / 0.23 / 0.25 m (N-S) and from 0.14 / 0.31 / 0.54 m to 0.13 /
-            0.24 / 0.50 m (E-W). A run takes about 3 times as long as
+            0.24 / 0.50 m (E-W). A run takes 3 to 3.5 times as long as
             one without (a simulated 10-year plot: 93 s against 29 s on 2
-            cores).
+            cores, before the third segmentation).
         min_tree_height: A detected stem whose tree does not reach this
             height (m) is a stump, post or shrub: it goes to ``rejected``
             (kind ``"short"``) and its points to no tree.
