@@ -433,15 +433,15 @@ def measure_plot(
             followed again, and their tops seed a third: over 90 trees per
             age, heights within 0.2 m 93 to 96 % at 10 years and 70 to
             77 % at 20, stems measured to within 0.5 m of their tops 74
-            to 81 % at 20, for about a sixth more time. And each traced
+            to 81 % at 20, for a fifth to a third more time. And each traced
             branch's twigs (:func:`vdt.branches.twig_lines`) claim the
             leaves within 0.3 m of them for the tree's crown
             (:func:`vdt.segmentation.claim_round`): over 30 trees per age,
             the widths' mean errors fall from 0.19 / 0.28 / 0.27 m to 0.15
             / 0.23 / 0.25 m (N-S) and from 0.14 / 0.31 / 0.54 m to 0.13 /
-            0.24 / 0.50 m (E-W). A run takes 3 to 3.5 times as long as
-            one without (a simulated 10-year plot: 93 s against 29 s on 2
-            cores, before the third segmentation).
+            0.24 / 0.50 m (E-W). A run takes about 4 times as long as
+            one without (a simulated 10-year plot: 121 s against 31 s on
+            2 cores).
         min_tree_height: A detected stem whose tree does not reach this
             height (m) is a stump, post or shrub: it goes to ``rejected``
             (kind ``"short"``) and its points to no tree.
