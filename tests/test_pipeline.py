@@ -567,7 +567,7 @@ def test_a_stems_top_is_followed_through_the_noise_filters_outliers() -> None:
     """An upper stem seen in glimpses, most of whose points the noise
     filter set aside: its top's seeds are the kept points along it up to
     its end, found only with the outliers' help, and never an outlier."""
-    from vdt.pipeline import _top_seeds
+    from vdt.pipeline import _top_points, _top_seeds
 
     rng = np.random.default_rng(6)
     stem = _tube(rng, [0.0, 0.0, 0.0], [0, 0, 1], 0.06, 9.0, 60000)
@@ -579,8 +579,8 @@ def test_a_stems_top_is_followed_through_the_noise_filters_outliers() -> None:
     xyz = np.vstack([ground, low, kept_high])
     free = np.arange(len(ground), len(xyz))
     nodes = {1: [(z, np.array([0.0, 0.0, z]), 0.06) for z in (3.5, 4.0, 4.5)]}
-    alone = _top_seeds(nodes, xyz, free, None, 0.5, 0.05, 0.2)[1]
-    helped = _top_seeds(nodes, xyz, free, outliers, 0.5, 0.05, 0.2)[1]
+    alone = _top_seeds(nodes, _top_points(xyz, free, None), len(xyz), 0.5, 0.05, 0.2)[1]
+    helped = _top_seeds(nodes, _top_points(xyz, free, outliers), len(xyz), 0.5, 0.05, 0.2)[1]
     assert helped.max() < len(xyz) and np.isin(helped, free).all()  # rows of the kept points only
     assert xyz[alone, 2].max() < 5.5  # two metres without a kept point: the track stops
     assert xyz[helped, 2].max() > 8.5  # both glimpses, the last 0.25 m below the end at 9 m

@@ -548,8 +548,11 @@ def measure_plot(
         try:
             first = _slice_trees(stems, tree_of, xyz, height, wood & (tree_of > 0), offset, slice_options,
                                  show, "branches", crowns=False)
-            reach, twigs = _traced_reach(first, xyz, np.flatnonzero(~g.ground), branch_step, step, thickness,
-                                         max_thickness, seed, outliers=dropped_xyz)
+            free = np.flatnonzero(~g.ground)
+            # one tree of the points stem tops are followed through, for both rounds
+            tops = _top_points(xyz, free, dropped_xyz)
+            reach, twigs = _traced_reach(first, xyz, free, branch_step, step, thickness, max_thickness, seed,
+                                         tops=tops)
             # the segmentation knows the trees by their stems' detected ids,
             # which a stump left out before them no longer matches
             known = {detected[tree_id - 1]: rows for tree_id, rows in reach.items()}
@@ -564,8 +567,8 @@ def measure_plot(
             stems_again = _slice_trees(again_stems, b_of, bx, bh, bw, offset, {**slice_options, "branch_step": None},
                                        show, "stem tops", crowns=False)
             del bx, bh, bw, b_of
-            for tree_id, top in _top_seeds(_stem_nodes(stems_again[2]), xyz, np.flatnonzero(~g.ground), dropped_xyz,
-                                           step, thickness, max_thickness).items():
+            for tree_id, top in _top_seeds(_stem_nodes(stems_again[2]), tops, len(xyz), step, thickness,
+                                           max_thickness).items():
                 d = again_detected[tree_id - 1]
                 known[d] = np.union1d(known.get(d, np.zeros(0, np.intp)), top)
             again = segment_trees(xyz, height, det, exclude=g.ground, wood=path_wood, leaf_cost=leaf_cost,
@@ -585,7 +588,7 @@ def measure_plot(
             seg, (stems, tree_of, short, _), crown_of = again, kept, new_id[claimed]
             params["branch_reach"] = {"n_known": seg.params["n_known"], "n_trees": len(known),
                                       "n_twig_points": int(sum(map(len, twigs.values()))), "n_claimed": n_claimed}
-            del first, reach, twigs, known, again, claimed, kept, stems_again, again_of
+            del first, reach, twigs, known, again, claimed, kept, stems_again, again_of, tops, free
         except Exception as e:  # the crowns stay as the first segmentation gave them; the run goes on
             params["branch_reach"] = {"error": f"crowns not mended by the traced branches: {type(e).__name__}: {e}"}
         timings["branch_reach"] = round(time.perf_counter() - t_reach, 3)
@@ -724,7 +727,7 @@ def _slice_trees(stems: list[Stem], tree_of: npt.NDArray[np.int32], xyz: FloatAr
 
 def _traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.intp], branch_step: float,
                   stem_step: float, thickness: float, max_thickness: float, seed: int = 0,
-                  outliers: FloatArray | None = None,
+                  tops: tuple[cKDTree, npt.NDArray[np.intp]] | None = None,
                   ) -> tuple[dict[int, npt.NDArray[np.intp]], dict[int, npt.NDArray[np.intp]]]:
     """The points each tree's traced branches and stem reach (``first``: a
     :func:`_slice_trees` with branch tracing), as seeds of a second
@@ -742,8 +745,8 @@ def _traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.
     80 %); a third segmentation from the second's branches added one
     10-year width in 30 for a quarter more time.
 
-    The stem's are its top (:func:`_top_seeds`, through the noise filter's
-    ``outliers`` too): where a taller neighbour's crown reaches over a
+    The stem's are its top (:func:`_top_seeds`, through ``tops``, a
+    :func:`_top_points`; default the plot's points ``free``): where a taller neighbour's crown reaches over a
     tree's upper stem, the first segmentation gives the neighbour the stem
     and the leaves round its top.
 
@@ -763,7 +766,9 @@ def _traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.
             continue
         known.setdefault(b["tree_id"], []).extend(pieces.get((b["tree_id"], b["branch_id"]), []))
         twigs.setdefault(b["tree_id"], []).extend(free[t.points] for t in found)
-    for tree_id, top in _top_seeds(nodes, xyz, free, outliers, stem_step, thickness, max_thickness).items():
+    if tops is None:
+        tops = _top_points(xyz, free, None)
+    for tree_id, top in _top_seeds(nodes, tops, len(xyz), stem_step, thickness, max_thickness).items():
         known.setdefault(tree_id, []).append(top)
     return ({t: np.unique(np.concatenate(v)) for t, v in known.items() if v},
             {t: np.unique(np.concatenate(v)) for t, v in twigs.items() if v})
@@ -888,27 +893,31 @@ def _near_a_stem(p: FloatArray, stems: list[FloatArray], clearance: float) -> bo
 CROWN_TOP_LENGTH, CROWN_TOP_RADIUS = 0.6, 0.15
 
 
-def _top_seeds(nodes: dict[int, list[tuple[float, FloatArray, float]]], xyz: FloatArray, free: npt.NDArray[np.intp],
-               outliers: FloatArray | None, step: float, thickness: float, max_thickness: float,
-               ) -> dict[int, npt.NDArray[np.intp]]:
+def _top_points(xyz: FloatArray, free: npt.NDArray[np.intp], outliers: FloatArray | None,
+                ) -> tuple[cKDTree, npt.NDArray[np.intp]]:
+    """What stem tops are followed through (:func:`_top_seeds`): the plot's
+    points ``free`` (rows of ``xyz``) and the noise filter's ``outliers``,
+    as a tree of them and each one's row (``len(xyz) + i`` for outlier ``i``)."""
+    if outliers is None or not len(outliers):
+        return cKDTree(xyz[free]), free
+    return cKDTree(np.vstack([xyz[free], outliers])), np.r_[free, len(xyz) + np.arange(len(outliers))]
+
+
+def _top_seeds(nodes: dict[int, list[tuple[float, FloatArray, float]]], tops: tuple[cKDTree, npt.NDArray[np.intp]],
+               n: int, step: float, thickness: float, max_thickness: float) -> dict[int, npt.NDArray[np.intp]]:
     """Each tree's stem top (:func:`_stem_top`, from its sections ``nodes``,
-    by tree id) followed through the plot's points ``free`` (rows of
-    ``xyz``) and the noise filter's ``outliers``, as rows of ``xyz``: seeds
-    of a segmentation, which knows no outliers. A stem's top among the
-    leaves is a few points per slab, many of them the filter's: on three
-    simulated 20-year plots, with them and a third segmentation from the
-    stems the second one gives (:func:`measure_plot`), 23 instead of 21
-    heights of 30 within 0.2 m (mean error 0.44 to 0.32 m) and 25 instead
-    of 23 stems measured to within 0.5 m of their tops."""
-    rows, pts = free, xyz[free]
-    if outliers is not None and len(outliers):
-        rows = np.r_[free, len(xyz) + np.arange(len(outliers))]
-        pts = np.vstack([pts, outliers])
-    kd = cKDTree(pts)
+    by tree id) followed through ``tops`` (:func:`_top_points`), as rows of
+    the ``n`` points a segmentation knows: the outliers seed nothing. A
+    stem's top among the leaves is a few points per slab, many of them the
+    noise filter's: on three simulated 20-year plots, with them and a third
+    segmentation from the stems the second one gives (:func:`measure_plot`),
+    23 instead of 21 heights of 30 within 0.2 m (mean error 0.44 to 0.32 m)
+    and 25 instead of 23 stems measured to within 0.5 m of their tops."""
+    kd, rows = tops
     out = {}
     for tree_id, stem_nodes in nodes.items():
         top = rows[_stem_top(kd, stem_nodes, step, thickness, max_thickness)]
-        top = top[top < len(xyz)]
+        top = top[top < n]
         if len(top):
             out[tree_id] = top
     return out
