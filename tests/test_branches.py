@@ -724,6 +724,22 @@ def test_twig_lines_of_a_bare_branch_are_none_and_bad_input_is_named():
         branches.twig_lines(pts, axis, radii, max_gap=0.0)
 
 
+def test_the_pairs_twig_lines_draw_from_are_a_ball_query_s_points_per_source():
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(3)
+    src, pts = rng.uniform(0, 1, (40, 3)), rng.uniform(0, 1, (3000, 3))
+    src[7] = 50.0  # a source with no point in reach
+    rows, at = branches._pairs(cKDTree(src), cKDTree(pts), 0.2, len(src))
+    want = cKDTree(pts).query_ball_point(src, 0.2)
+    assert len(at) == len(src) + 1 and at[-1] == len(rows)
+    assert at[8] == at[7]
+    for i, w in enumerate(want):
+        assert sorted(rows[at[i]:at[i + 1]].tolist()) == sorted(w)
+    none, none_at = branches._pairs(cKDTree(src), cKDTree(pts + 100.0), 0.2, len(src))
+    assert len(none) == 0 and (none_at == 0).all() and len(none_at) == len(src) + 1
+
+
 def test_twig_lines_find_a_sparsely_scanned_twig_and_follow_it_past_a_leaf_gap():
     """A twig seen from afar: a point every 4 cm (a 2.5 cm step of its line
     in three holds none) and 12 cm of it hidden behind a leaf. The defaults

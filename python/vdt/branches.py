@@ -1290,15 +1290,20 @@ def twig_lines(
     cos_lo, cos_hi = np.cos(np.radians(angles[1])), np.cos(np.radians(angles[0]))
     picked = rng.choice(sources, min(starts, len(sources)), replace=False)
     p_through, p_shell = p[through], p[shell]
-    through_tree, shell_tree = cKDTree(p_through), cKDTree(p_shell)
-    ahead = through_tree.query_ball_point(p[picked], TWIG_THROUGH[1] + 0.05)
-    around = shell_tree.query_ball_point(p[picked], span + TWIG_TUBE, return_sorted=False)  # only counted: any order
+    from_picked = cKDTree(p[picked])
+    # each source's through points (in order: the draws take them so) and
+    # shell points, as slices of two arrays of pairs, not a list per source
+    ahead, ahead_at = _pairs(from_picked, cKDTree(p_through), TWIG_THROUGH[1] + 0.05, len(picked))
+    around, around_at = _pairs(from_picked, cKDTree(p_shell), span + TWIG_TUBE, len(picked))
     foot = on_axis.query(p[picked])[1]
     lines: list[tuple[float, int, int, FloatArray]] = []
-    for src, nb, sn, k in zip(picked, ahead, around, foot):
-        if not nb or len(sn) < 8:
+    for i, (src, k) in enumerate(zip(picked, foot)):
+        nb, sn = ahead[ahead_at[i]:ahead_at[i + 1]], around[around_at[i]:around_at[i + 1]]
+        if not len(nb) or len(sn) < 8:
             continue
-        dirs = p_through[rng.choice(np.asarray(nb), min(draws, len(nb)), replace=False)] - p[src]
+        # the draws from the through points in ascending order, as the
+        # lists of a ball query came: same seed, same twigs as before
+        dirs = p_through[rng.choice(np.sort(nb), min(draws, len(nb)), replace=False)] - p[src]
         length = np.linalg.norm(dirs, axis=1)
         dirs = dirs[length > 0.05] / length[length > 0.05, None]
         # followed back, the line must meet the branch's axis, at an angle a
@@ -1318,7 +1323,7 @@ def twig_lines(
                     & (cos >= cos_lo) & (cos <= cos_hi)]
         if not len(dirs):
             continue
-        q = p_shell[np.asarray(sn)] - p[src]
+        q = p_shell[sn] - p[src]
         along = q @ dirs.T
         in_tube = (np.einsum("ij,ij->i", q, q)[:, None] - along**2 <= TWIG_TUBE**2) & (along >= 0) & (along < span)
         ii, jj = np.nonzero(in_tube)
@@ -1337,7 +1342,8 @@ def twig_lines(
                             for t in taken):
             continue
         start = p[src]
-        rows = np.asarray(tree.query_ball_point(start + 0.5 * max_length * dd, 0.5 * max_length + 3 * TWIG_TUBE), np.intp)
+        rows = np.asarray(tree.query_ball_point(start + 0.5 * max_length * dd, 0.5 * max_length + 3 * TWIG_TUBE,
+                                                return_sorted=False), np.intp)
         rel = p[rows] - start
         along = rel @ dd
         on = ((np.linalg.norm(rel - np.outer(along, dd), axis=1) <= TWIG_TUBE * (1 + np.maximum(along, 0) / 0.3))
@@ -1349,6 +1355,19 @@ def twig_lines(
         used.update(rows.tolist())
         taken.append(Twig(start, dd, end, np.sort(rows)))
     return taken
+
+
+def _pairs(a: Any, b: Any, r: float, n: int) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
+    """The points of the tree ``b`` within ``r`` (m) of each of the ``n``
+    points of the tree ``a``: rows of ``b``, those of ``a``'s point ``i`` at
+    ``[at[i]:at[i + 1]]``, in no particular order. One array of pairs, not
+    a Python list per point (:meth:`scipy.spatial.cKDTree.query_ball_point`):
+    building those lists took a third of :func:`twig_lines`' time."""
+    m = a.sparse_distance_matrix(b, r, output_type="ndarray")
+    i = m["i"]
+    # a stable sort of small integers is a radix sort: linear in the pairs
+    order = np.argsort(i.astype(np.int16 if n < 2**15 else np.int32), kind="stable")
+    return m["j"][order].astype(np.intp), np.r_[0, np.cumsum(np.bincount(i, minlength=n))]
 
 
 def _off_line(point: FloatArray, twig: Twig) -> float:
