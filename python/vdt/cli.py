@@ -259,7 +259,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="also write the reconstructed trees: trees.ply/.obj/.glb, cylinders.csv, table2.csv, plot.png")
     p.add_argument("--branches", action="store_true",
                    help="trace first-order branches (experimental) for the branch columns and the skeletons; "
-                        "they also carry interlocking crowns out to their branches' ends (a run about 4 times as long)")
+                        "they also carry interlocking crowns out to their branches' ends (a run 3 to 4 times as long)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     p.add_argument("-j", "--jobs", type=int, default=None, help="threads (default: all cores)")
     p = sub.add_parser("demo", help="simulate a 10-tree plot, measure it with the whole pipeline, compare with the truth")

@@ -439,9 +439,9 @@ def measure_plot(
             (:func:`vdt.segmentation.claim_round`): over 30 trees per age,
             the widths' mean errors fall from 0.19 / 0.28 / 0.27 m to 0.15
             / 0.23 / 0.25 m (N-S) and from 0.14 / 0.31 / 0.54 m to 0.13 /
-            0.24 / 0.50 m (E-W). A run takes about 4 times as long as
-            one without (a simulated 10-year plot: 121 s against 31 s on
-            2 cores).
+            0.24 / 0.50 m (E-W). A run takes 3 to 4 times as long as
+            one without (a simulated 10-year plot: 68 to 73 s against 17
+            to 21 s on 2 cores).
         min_tree_height: A detected stem whose tree does not reach this
             height (m) is a stump, post or shrub: it goes to ``rejected``
             (kind ``"short"``) and its points to no tree.
