@@ -5,7 +5,7 @@ After the second segmentation, each traced branch's twigs
 (``vdt.segmentation.claim_round``), and the crown widths of
 ``skeleton_metrics.py`` hang on those claims. This runs
 ``skeleton_metrics.evaluate`` (one draw, ``measure_plot(seed=0)``) with
-``pipeline._traced_reach`` patched so that the claims are the pipeline's
+``crowns.traced_reach`` patched so that the claims are the pipeline's
 twigs plus, from the simulator's labels:
 
 - ``none``: nothing (the pipeline as it is);
@@ -38,13 +38,13 @@ MODES = ("none", "extend", "alltwigs")
 
 
 def _helped(mode: str, truth: dict[str, Any]) -> tuple[Any, Any]:
-    """``pipeline._traced_reach`` with its twigs helped by the truth
+    """``crowns.traced_reach`` with its twigs helped by the truth
     (``truth``: each scan point's tree and part, each tree's parts'
     first-order branch, and the rows the noise filter kept, filled in as
     the run goes); and ``remove_noise``, wrapped to record those rows."""
-    from vdt import pipeline
+    from vdt import crowns, pipeline
 
-    reach, denoise = pipeline._traced_reach, pipeline.remove_noise
+    reach, denoise = crowns.traced_reach, pipeline.remove_noise
 
     def kept_rows(cloud: Any, *args: Any, **kwargs: Any) -> Any:
         out = denoise(cloud, *args, **kwargs)
@@ -87,13 +87,13 @@ def main() -> None:
     args = sys.argv[1:]
     if len(args) < 3 or args[0] not in MODES:
         raise SystemExit(__doc__)
-    from vdt import pipeline
+    from vdt import crowns, pipeline
     from vdt.synthetic import plot
 
     mode, preset, seeds = args[0], args[1], [int(s) for s in args[2:]]
     truth: dict[str, Any] = {}
-    saved = pipeline._traced_reach, pipeline.remove_noise
-    pipeline._traced_reach, pipeline.remove_noise = _helped(mode, truth)
+    saved = crowns.traced_reach, pipeline.remove_noise
+    crowns.traced_reach, pipeline.remove_noise = _helped(mode, truth)
     runs = []
     print(sm.HEAD)
     try:
@@ -106,7 +106,7 @@ def main() -> None:
             runs.append(sm.evaluate(preset, seed, 0, scanned=(scene, scan)))
             print(sm.row(f"{mode}: {preset} seed {seed}", runs[-1]), flush=True)
     finally:
-        pipeline._traced_reach, pipeline.remove_noise = saved
+        crowns.traced_reach, pipeline.remove_noise = saved
     if len(runs) > 1:
         print(sm.row(f"**{mode}: {preset}, {len(runs)} seeds**", sm.pool(runs)), flush=True)
 

@@ -4,7 +4,7 @@ A traced branch's twigs (second-order branches, a centimetre thick) claim
 the leaves round them for their tree's crown (``vdt.branches.twig_lines``,
 then ``vdt.segmentation.claim_round``); the crown widths of
 ``skeleton_metrics.py`` hang on them. This captures, per simulated plot,
-what the pipeline hands its branch reach (``pipeline._traced_reach``: the
+what the pipeline hands its branch reach (``crowns.traced_reach``: the
 first pass's traced branches and the plot's points), with every point's
 true tree and part, into ``benches/out/twigs/``, stopping the run there;
 and replays the branches' reach and their twigs on every capture.
@@ -54,11 +54,11 @@ def capture(preset: str, seed: int) -> Path:
     """Runs one simulated plot up to its branch reach and keeps that
     stage's input, with each point's true tree, first-order branch and part."""
     import vdt
-    from vdt import pipeline
+    from vdt import crowns, pipeline
     from vdt.synthetic import plot
 
     got: dict[str, Any] = {}
-    reach, denoise = pipeline._traced_reach, pipeline.remove_noise
+    reach, denoise = crowns.traced_reach, pipeline.remove_noise
 
     def keep(first: Any, xyz: Any, free: Any, branch_step: float, stem_step: float, thickness: float,
              max_thickness: float, seed: int = 0) -> Any:
@@ -74,13 +74,13 @@ def capture(preset: str, seed: int) -> Path:
 
     scene = plot(preset, seed=seed)
     scan = scene.scan(seed=seed)
-    pipeline._traced_reach, pipeline.remove_noise = keep, kept_rows
+    crowns.traced_reach, pipeline.remove_noise = keep, kept_rows
     try:
         vdt.measure_plot(scan, progress=False, branch_step=0.25, seed=0)
     except _Captured:
         pass
     finally:
-        pipeline._traced_reach, pipeline.remove_noise = reach, denoise
+        crowns.traced_reach, pipeline.remove_noise = reach, denoise
     if "free" not in got:
         raise SystemExit(f"{preset} seed {seed}: the run never reached its branch reach (no branches traced?)")
     rows = got.pop("rows")
@@ -102,9 +102,9 @@ def capture(preset: str, seed: int) -> Path:
 
 def replay(path: Path, **options: Any) -> Counter:
     """The captured branches followed on as the pipeline follows them, their
-    twigs found as the pipeline finds them (``pipeline._twigs(**options)``) and scored."""
+    twigs found as the pipeline finds them (``crowns.branch_twigs(**options)``) and scored."""
     from scipy.spatial import cKDTree
-    from vdt import branches, pipeline
+    from vdt import branches, crowns
 
     with open(path, "rb") as f:
         c = pickle.load(f)
@@ -112,7 +112,7 @@ def replay(path: Path, **options: Any) -> Counter:
     kd = cKDTree(xyz[free])
     t0 = time.perf_counter()
     first = (None, None, c["jobs_meta"], c["slice_members"], c["branch_rows"])
-    pieces, axes, radii, passing = pipeline._followed_branches(first, kd, free, c["branch_step"], c["thickness"])
+    pieces, axes, radii, passing = crowns.followed_branches(first, kd, free, c["branch_step"], c["thickness"])
     # each true tree's parts' points, grouped once rather than read off the
     # whole plot for every twig
     key = np.unique(np.c_[tree, part], axis=0, return_inverse=True)
@@ -120,8 +120,8 @@ def replay(path: Path, **options: Any) -> Counter:
     groups = np.split(order, np.cumsum(np.bincount(key[1].ravel()))[:-1])
     points_of = {(int(t), int(p)): xyz[g] for (t, p), g in zip(key[0], groups)}
     tot: Counter = Counter()
-    twigs = pipeline._twigs(kd, c["branch_rows"], axes, radii, passing, c["seed"],
-                            stems=pipeline._stem_nodes(c["jobs_meta"]), **options)
+    twigs = crowns.branch_twigs(kd, c["branch_rows"], axes, radii, passing, c["seed"],
+                                stems=crowns.stem_nodes(c["jobs_meta"]), **options)
     for b, axis, r, found in zip(c["branch_rows"], axes, radii, twigs):
         if found is None:
             continue

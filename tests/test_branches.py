@@ -817,14 +817,14 @@ def test_twig_lines_over_the_thin_end_find_the_twig_past_the_last_ring():
 
 def test_twigs_over_the_thin_end_keep_clear_of_another_trees_stem():
     from scipy.spatial import cKDTree
-    from vdt import pipeline
+    from vdt import crowns
 
     pts, axis, radii, _ = _branch_with_a_thin_end(np.random.default_rng(6))
     kd = cKDTree(pts)
 
     def twigs(stems, **kw):
-        return pipeline._twigs(kd, [{"tree_id": 1}], [axis], [radii], np.array([False]), 0,
-                               over_thin_end=True, stems=stems, **kw)[0]
+        return crowns.branch_twigs(kd, [{"tree_id": 1}], [axis], [radii], np.array([False]), 0,
+                                   over_thin_end=True, stems=stems, **kw)[0]
 
     def stem(x, y):  # a vertical stem's sections: arc length, centre, radius
         return [(z + 1.0, np.array([x, y, z]), 0.05) for z in np.linspace(-1.0, 1.0, 5)]
@@ -839,8 +839,8 @@ def test_twigs_over_the_thin_end_keep_clear_of_another_trees_stem():
     # followed as far as 1.5 m, the twig leaves the followed part: no test
     longer = np.c_[np.arange(0.0, 1.51, 0.25), np.zeros(7), np.zeros(7)]
     radii = np.r_[np.full(5, 0.03), 0.02, 0.015]
-    kept = pipeline._twigs(kd, [{"tree_id": 1}], [longer], [radii], np.array([False]), 0,
-                           over_thin_end=True, stems=near)[0]
+    kept = crowns.branch_twigs(kd, [{"tree_id": 1}], [longer], [radii], np.array([False]), 0,
+                               over_thin_end=True, stems=near)[0]
     assert len(kept) == 1
 
 

@@ -4,7 +4,9 @@ of cross-sections measured by the tape (the paper's Section 2.2).
 :func:`measure_plot` runs the stages in order, each its own module:
 reading (:mod:`vdt.reading`), ground (:mod:`vdt.ground`), segmentation
 (:mod:`vdt.segmentation`), wood and leaf (:mod:`vdt.woodleaf`), slicing and
-components (:mod:`vdt.slicing`), then amelioration and the tape
+components (:mod:`vdt.slicing`), with branch tracing the crowns mended by
+what the traced branches and stem tops reach (:mod:`vdt.crowns`, in a
+second and third segmentation), then amelioration and the tape
 (:func:`vdt.measure_slices`, all the plot's slices in one parallel call).
 A tree that fails at any step is kept in the table with its reason and the
 run goes on; so is a slice.
@@ -28,7 +30,6 @@ import os
 import platform
 import sys
 import time
-from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
@@ -38,7 +39,7 @@ import numpy.typing as npt
 import pandas as pd
 from scipy.spatial import cKDTree
 
-from . import branches, slicing
+from . import branches, crowns, slicing
 from .export import atomic_path, write_csv
 from .ground import ground_stage, remove_noise
 from .pointcloud import PointCloud, positive_lengths
@@ -63,23 +64,6 @@ WOOD_LEAF_CODES = {"not_tree": 0, "leaf": 1, "wood": 2}
 #: its radius (at breast height or as detected, whichever is larger).
 UPPER_STEM_MAX_WIDENING = 1.5
 
-#: Above the crown base a stem piece narrower than its radius below over
-#: this is a fragment (a twig, or the few points of the ring the wood score
-#: kept), not the stem: its slice is a miss (:func:`vdt.slicing.track`).
-UPPER_STEM_MAX_SHRINK = 2.0
-
-#: Nor is it wider than this many times the narrowest of its last three
-#: pieces: an upper stem tapers (:func:`vdt.slicing.track`).
-UPPER_STEM_MAX_TAPER_WIDENING = 1.2
-
-def _upper_stem(max_thickness: float) -> dict[str, float]:
-    """:func:`vdt.slicing.track`'s options for a stem in the crown, seen
-    through gaps in the leaves: sparse slabs cut up to ``max_thickness``
-    (m), fragments and pieces wider than a taper allows skipped."""
-    return dict(max_shrink=UPPER_STEM_MAX_SHRINK, max_thickness=max_thickness,
-                max_widening=UPPER_STEM_MAX_TAPER_WIDENING)
-
-
 #: The stem's top is followed on along the line of its sections in the
 #: upper this many metres (:func:`vdt.slicing.top_line`).
 TOP_LINE_LENGTH = 3.0
@@ -94,7 +78,7 @@ def _stem_top_options(max_thickness: float) -> dict[str, float]:
     20-year plots from their last sections: 47 % of their ends within
     0.5 m of the true tops, 57 % with the thicker slabs, 50 % with the
     gaps, 70 % with all three from :func:`vdt.slicing.top_line`'s line."""
-    return dict(max_shrink=UPPER_STEM_MAX_SHRINK, max_thickness=2.0 * max_thickness, max_misses=4,
+    return dict(max_shrink=crowns.UPPER_STEM_MAX_SHRINK, max_thickness=2.0 * max_thickness, max_misses=4,
                 max_widening=1.5)
 
 
@@ -547,12 +531,12 @@ def measure_plot(
         t_reach = time.perf_counter()
         try:
             first = _slice_trees(stems, tree_of, xyz, height, wood & (tree_of > 0), offset, slice_options,
-                                 show, "branches", crowns=False)
+                                 show, "branches", with_crowns=False)
             free = np.flatnonzero(~g.ground)
             # one tree of the points stem tops are followed through, for both rounds
-            tops = _top_points(xyz, free, dropped_xyz)
-            reach, twigs = _traced_reach(first, xyz, free, branch_step, step, thickness, max_thickness, seed,
-                                         tops=tops)
+            tops = crowns.top_points(xyz, free, dropped_xyz)
+            reach, twigs = crowns.traced_reach(first, xyz, free, branch_step, step, thickness, max_thickness, seed,
+                                               tops=tops)
             # the segmentation knows the trees by their stems' detected ids,
             # which a stump left out before them no longer matches
             known = {detected[tree_id - 1]: rows for tree_id, rows in reach.items()}
@@ -560,15 +544,15 @@ def measure_plot(
                                   voxel=voxel, max_gap=max_gap, float_gap=float_gap, known=known)
             # the crowns so mended give many a stem more of its upper part:
             # its top, followed on from there, seeds a third segmentation
-            # (20-year plots: heights within 0.2 m 73 to 77 %, see _top_seeds)
+            # (20-year plots: heights within 0.2 m 73 to 77 %, see crowns.top_seeds)
             again_stems, again_of, _, again_detected = _drop_short(det.stems, again.tree_id, height, min_tree_height)
             bx, bh, bw, (b_of,), _, _ = _outliers_back(xyz, height, wood & (again_of > 0), [again_of], dropped_xyz,
                                                        g.dtm, voxel)
             stems_again = _slice_trees(again_stems, b_of, bx, bh, bw, offset, {**slice_options, "branch_step": None},
-                                       show, "stem tops", crowns=False)
+                                       show, "stem tops", with_crowns=False)
             del bx, bh, bw, b_of
-            for tree_id, top in _top_seeds(_stem_nodes(stems_again[2]), tops, len(xyz), step, thickness,
-                                           max_thickness).items():
+            for tree_id, top in crowns.top_seeds(crowns.stem_nodes(stems_again[2]), tops, len(xyz), step,
+                                                 thickness, max_thickness).items():
                 d = again_detected[tree_id - 1]
                 known[d] = np.union1d(known.get(d, np.zeros(0, np.intp)), top)
             again = segment_trees(xyz, height, det, exclude=g.ground, wood=path_wood, leaf_cost=leaf_cost,
@@ -674,12 +658,12 @@ _TREE_COLUMNS = ["tree_id", "x", "y", "z", "x_dbh", "y_dbh", "dbh", "dbh_area", 
 
 def _slice_trees(stems: list[Stem], tree_of: npt.NDArray[np.int32], xyz: FloatArray, height: FloatArray,
                  wood: npt.NDArray[np.bool_], offset: FloatArray, options: dict[str, Any], show: bool, desc: str,
-                 crowns: bool = True, crown_of: npt.NDArray[np.int32] | None = None,
+                 with_crowns: bool = True, crown_of: npt.NDArray[np.int32] | None = None,
                  ) -> tuple[list[dict[str, Any]], list[FloatArray], list[dict[str, Any]], list[npt.NDArray[np.intp]],
                             list[dict[str, Any]]]:
     """Every tree's row, crown metrics and slices (:func:`_slice_tree`):
     the rows, the slices' points and descriptions for the tape, their
-    points' rows of ``xyz``, and the traced branches' rows. ``crowns``:
+    points' rows of ``xyz``, and the traced branches' rows. ``with_crowns``:
     the crown metrics too (not for a pass whose rows are let go), and its
     height, from the points ``crown_of`` gives each tree (default
     ``tree_of``)."""
@@ -708,7 +692,7 @@ def _slice_trees(stems: list[Stem], tree_of: npt.NDArray[np.int32], xyz: FloatAr
             row["status"], row["reason"] = "failed", str(e)
         except Exception as e:  # one bad tree must not cost the plot: record it, go on
             row["status"], row["reason"] = "failed", f"{type(e).__name__}: {e}"
-        if not crowns:
+        if not with_crowns:
             tree_rows.append(row)
             continue
         try:
@@ -723,204 +707,6 @@ def _slice_trees(stems: list[Stem], tree_of: npt.NDArray[np.int32], xyz: FloatAr
             row["reason"] = _join(row["reason"], f"crown metrics failed: {e}")
         tree_rows.append(row)
     return tree_rows, jobs_xy, jobs_meta, slice_members, branch_rows
-
-
-def _traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.intp], branch_step: float,
-                  stem_step: float, thickness: float, max_thickness: float, seed: int = 0,
-                  tops: tuple[cKDTree, npt.NDArray[np.intp]] | None = None,
-                  ) -> tuple[dict[int, npt.NDArray[np.intp]], dict[int, npt.NDArray[np.intp]]]:
-    """The points each tree's traced branches and stem reach (``first``: a
-    :func:`_slice_trees` with branch tracing), as seeds of a second
-    segmentation, by tree id; and the points of the branches' twigs
-    (:func:`vdt.branches.twig_lines`), by tree id, which claim the points
-    round them after it (:func:`vdt.segmentation.claim_round`).
-
-    The branches' are their slices' pieces, their pieces followed on
-    through the plot's points ``free`` (the rows of ``xyz`` not ground)
-    past the tree's (:func:`vdt.branches.follow_on`), and the thin ends past
-    that (:func:`vdt.branches.tip_points`). On three simulated plots of each
-    age (30 trees per age), these put more crown widths within 0.3 m (E-W
-    70 to 83 %, 47 to 70 %, 37 to 57 % at 5, 10, 20 years; N-S 53 to 73 %,
-    60 to 73 %, 67 to 80 %) and heights within 0.2 m (10 years: 73 to
-    80 %); a third segmentation from the second's branches added one
-    10-year width in 30 for a quarter more time.
-
-    The stem's are its top (:func:`_top_seeds`, through ``tops``, a
-    :func:`_top_points`; default the plot's points ``free``): where a taller neighbour's crown reaches over a
-    tree's upper stem, the first segmentation gives the neighbour the stem
-    and the leaves round its top.
-
-    The twigs are those of the branches not passing another tree's stem
-    (:func:`vdt.branches.passing_traces`), along their followed part
-    (:func:`_twigs`). They are no seeds: their paths
-    would open on past them, into a neighbour's top (see
-    ``benches/RESULTS.md``, "Twigs claim the leaves round them")."""
-    _, _, jobs_meta, _, branch_rows = first
-    kd = cKDTree(xyz[free])
-    pieces, axes, radii, passing = _followed_branches(first, kd, free, branch_step, thickness)
-    nodes = _stem_nodes(jobs_meta)
-    known: dict[int, list[npt.NDArray[np.intp]]] = {}
-    twigs: dict[int, list[npt.NDArray[np.intp]]] = {}
-    for b, found in zip(branch_rows, _twigs(kd, branch_rows, axes, radii, passing, seed, stems=nodes)):
-        if found is None:
-            continue
-        known.setdefault(b["tree_id"], []).extend(pieces.get((b["tree_id"], b["branch_id"]), []))
-        twigs.setdefault(b["tree_id"], []).extend(free[t.points] for t in found)
-    if tops is None:
-        tops = _top_points(xyz, free, None)
-    for tree_id, top in _top_seeds(nodes, tops, len(xyz), stem_step, thickness, max_thickness).items():
-        known.setdefault(tree_id, []).append(top)
-    return ({t: np.unique(np.concatenate(v)) for t, v in known.items() if v},
-            {t: np.unique(np.concatenate(v)) for t, v in twigs.items() if v})
-
-
-def _stem_nodes(jobs_meta: list[dict[str, Any]]) -> dict[int, list[tuple[float, FloatArray, float]]]:
-    """Each tree's stem sections in ``jobs_meta`` (a :func:`_slice_trees`'s)
-    as (arc length, centre, radius), lowest first, by tree id."""
-    nodes: dict[int, list[tuple[float, FloatArray, float]]] = {}
-    for m in jobs_meta:
-        if m["kind"] == "stem":
-            nodes.setdefault(m["tree_id"], []).append((m["s"], *m["axis_node"]))
-    return {t: sorted(n, key=lambda node: node[0]) for t, n in nodes.items()}
-
-
-def _followed_branches(first: tuple[Any, ...], kd: cKDTree, free: npt.NDArray[np.intp], branch_step: float,
-                       thickness: float) -> tuple[dict[tuple[int, int], list[npt.NDArray[np.intp]]],
-                                                  list[FloatArray], list[FloatArray], npt.NDArray[np.bool_]]:
-    """The traced branches of ``first`` (a :func:`_slice_trees` with branch
-    tracing) followed on through the plot's points ``kd`` (of the rows
-    ``free`` of the pipeline's points): each branch's points by (tree id,
-    branch id), rows of the pipeline's points (its slices' pieces, the
-    pieces followed on, :func:`vdt.branches.follow_on`, and the thin end,
-    :func:`vdt.branches.tip_points`); per branch of ``first``, its axis
-    (``(k, 3)``, m, base first) and radii (m, 5 mm at least) as far as it
-    was followed; and whether it passes another tree's stem
-    (:func:`vdt.branches.passing_traces`). ``benches/twig_replay.py``
-    replays this on captured plots, so the bench follows what the pipeline
-    follows."""
-    _, _, jobs_meta, slice_members, branch_rows = first
-    pieces: dict[tuple[int, int], list[npt.NDArray[np.intp]]] = {}
-    for m, members in zip(jobs_meta, slice_members):
-        if m["kind"] == "branch":
-            pieces.setdefault((m["tree_id"], m["branch_id"]), []).append(members)
-    axes, radii = [], []
-    for b in branch_rows:
-        more = branches.follow_on(kd, b["traced"], step=branch_step, thickness=thickness)
-        more_axis, more_radii = slicing.axis_and_radii(more)
-        axis = np.vstack([b["traced"].axis, more_axis])
-        got = pieces.setdefault((b["tree_id"], b["branch_id"]), [])
-        got.extend(free[sl.index[piece]] for sl, piece in more)
-        got.append(free[branches.tip_points(kd, axis)])
-        axes.append(axis)
-        radii.append(np.maximum(np.r_[slicing.axis_and_radii(b["traced"].slices)[1], more_radii], 0.005))
-    passing = branches.passing_traces(axes, [b["tree_id"] for b in branch_rows])
-    return pieces, axes, radii, passing
-
-
-#: How near (m, across) another tree's stem a twig found over a branch's
-#: thin end may come (:func:`_twigs`).
-STEM_CLEARANCE = 0.8
-
-
-def _twigs(kd: cKDTree, branch_rows: list[dict[str, Any]], axes: list[FloatArray], radii: list[FloatArray],
-           passing: npt.NDArray[np.bool_], seed: int, *, over_thin_end: bool = False,
-           clearance: float = 0.5, stems: Mapping[int, list[tuple[float, FloatArray, float]]] | None = None,
-           stem_clearance: float = STEM_CLEARANCE, **options: Any) -> list[list[branches.Twig] | None]:
-    """Each followed branch's twigs (:func:`vdt.branches.twig_lines` with
-    ``options``) among the plot's points ``kd``, None for a branch passing
-    another tree's stem; ``axes``, ``radii`` and ``passing`` as
-    :func:`_followed_branches` gives them. Each branch has its own draws
-    (``seed`` and its place in ``branch_rows``), so its twigs do not hang
-    on the branches before it.
-
-    With ``over_thin_end`` they are looked for over its thin end past its
-    last ring too (:func:`vdt.branches.with_thin_end`), as far as it keeps
-    ``clearance`` (m) from the other trees' followed branches. That finds
-    more twigs (on five captured plots 84 / 85 / 81 -> 95 / 89 / 87 % of
-    those along the followed branch and its thin end, 5 / 10 / 20 years,
-    ``benches/twig_replay.py``), but moves as many crown sides too far
-    into a neighbour as it brings out to their true reach, so it is off
-    (``benches/RESULTS.md``, "Twigs over the thin end"). Given the trees'
-    ``stems`` (:func:`_stem_nodes`, by tree id), a twig leaving the thin
-    end is dropped if it comes within ``stem_clearance`` (m, across) of
-    another tree's stem. A thin end whose twigs take mostly a neighbour's
-    points has run into that neighbour's crown, and the nearest of its new
-    points comes a median 0.55 m across from the neighbour's stem, against
-    1.28 m where they are mostly the tree's own (five captured plots, 309
-    thin ends). It drops most of those (52 of 70), and at 20 years the
-    crowns gain, but at 5 years two more come out too wide N-S, so the
-    thin ends stay off."""
-    owners = [b["tree_id"] for b in branch_rows]
-    dense = [branches.densified(a)[0] for a in axes] if over_thin_end else []
-    others: dict[int, cKDTree] = {}  # by tree: the other trees' followed branches
-    centres = {t: np.array([c for _, c, _ in n]).reshape(-1, 3) for t, n in (stems or {}).items()}
-    out: list[list[branches.Twig] | None] = []
-    for k, (b, axis, r) in enumerate(zip(branch_rows, axes, radii)):
-        if passing[k]:
-            out.append(None)
-            continue
-        if over_thin_end:
-            tree_id = b["tree_id"]
-            if tree_id not in others:
-                theirs = [d for d, o, p in zip(dense, owners, passing) if o != tree_id and not p]
-                others[tree_id] = cKDTree(np.vstack(theirs) if theirs else np.zeros((0, 3)))
-            axis, r = branches.with_thin_end(kd, axis, r, avoid=others[tree_id], clearance=clearance)
-        found = branches.twig_lines(kd, axis, r, seed=(seed, k), **options)
-        line = branches.end_line(axes[k])  # the line with_thin_end carried the axis on along
-        if centres and len(axis) > len(axes[k]) and line is not None:
-            end, beyond = line
-            theirs_stems = [c for t, c in centres.items() if t != b["tree_id"]]
-            found = [t for t in found if (t.start - end) @ beyond <= 0
-                     or not _near_a_stem(kd.data[t.points], theirs_stems, stem_clearance)]
-        out.append(found)
-    return out
-
-
-def _near_a_stem(p: FloatArray, stems: list[FloatArray], clearance: float) -> bool:
-    """Whether any of the points ``p`` (``(n, 3)``, m) lies within
-    ``clearance`` (m) across of one of the ``stems`` (each its centres
-    ``(k, 3)``, lowest first), at the point's height: the stem's centre
-    there, or its lowest or highest one beyond its ends (a stem's centres
-    rise along it, as :func:`numpy.interp` needs). From the axis, not the
-    bark (:func:`vdt.branches.beyond_bark` with no radii): the clearance
-    was measured so."""
-    return len(p) > 0 and any(len(c) and (branches.beyond_bark(p, c, np.zeros(len(c))) < clearance).any()
-                              for c in stems)
-
-
-#: How far (m) above the last ring of a stem, and how far round its line,
-#: the points of a crown's top reach (:func:`_stem_top`).
-CROWN_TOP_LENGTH, CROWN_TOP_RADIUS = 0.6, 0.15
-
-
-def _top_points(xyz: FloatArray, free: npt.NDArray[np.intp], outliers: FloatArray | None,
-                ) -> tuple[cKDTree, npt.NDArray[np.intp]]:
-    """What stem tops are followed through (:func:`_top_seeds`): the plot's
-    points ``free`` (rows of ``xyz``) and the noise filter's ``outliers``,
-    as a tree of them and each one's row (``len(xyz) + i`` for outlier ``i``)."""
-    if outliers is None or not len(outliers):
-        return cKDTree(xyz[free]), free
-    return cKDTree(np.vstack([xyz[free], outliers])), np.r_[free, len(xyz) + np.arange(len(outliers))]
-
-
-def _top_seeds(nodes: dict[int, list[tuple[float, FloatArray, float]]], tops: tuple[cKDTree, npt.NDArray[np.intp]],
-               n: int, step: float, thickness: float, max_thickness: float) -> dict[int, npt.NDArray[np.intp]]:
-    """Each tree's stem top (:func:`_stem_top`, from its sections ``nodes``,
-    by tree id) followed through ``tops`` (:func:`_top_points`), as rows of
-    the ``n`` points a segmentation knows: the outliers seed nothing. A
-    stem's top among the leaves is a few points per slab, many of them the
-    noise filter's: on three simulated 20-year plots, with them and a third
-    segmentation from the stems the second one gives (:func:`measure_plot`),
-    23 instead of 21 heights of 30 within 0.2 m (mean error 0.44 to 0.32 m)
-    and 25 instead of 23 stems measured to within 0.5 m of their tops."""
-    kd, rows = tops
-    out = {}
-    for tree_id, stem_nodes in nodes.items():
-        top = rows[_stem_top(kd, stem_nodes, step, thickness, max_thickness)]
-        top = top[top < n]
-        if len(top):
-            out[tree_id] = top
-    return out
 
 
 def _outliers_back(xyz: FloatArray, height: FloatArray, wood: npt.NDArray[np.bool_],
@@ -946,27 +732,6 @@ def _outliers_back(xyz: FloatArray, height: FloatArray, wood: npt.NDArray[np.boo
     return (np.vstack([xyz, bx]), np.r_[height, bx[:, 2] - dtm.height(bx[:, 0], bx[:, 1])],
             np.r_[wood, np.zeros(len(back), bool)], [np.r_[lab, g[back]] for lab, g in zip(labels, got)], back,
             n_first)
-
-
-def _stem_top(kd: cKDTree, nodes: list[tuple[float, FloatArray, float]], step: float, thickness: float,
-              max_thickness: float) -> npt.NDArray[np.intp]:
-    """A stem's top among the points of ``kd`` (their rows): the stem
-    followed on from its highest sections (``nodes``: arc length, centre
-    and radius, lowest first) through those points, and the points on its
-    line above its last ring (the leaves and shoots round the top, within
-    :data:`CROWN_TOP_RADIUS` of it and up to :data:`CROWN_TOP_LENGTH`)."""
-    if len(nodes) < 3:
-        return np.zeros(0, np.intp)
-    axis = np.array([c for _, c, _ in nodes[-3:]])
-    if not np.linalg.norm(axis[-1] - axis[0]) > 0:
-        return np.zeros(0, np.intp)
-    rad = max(min(r for _, _, r in nodes[-3:]), 0.005)  # the narrowest of the last three: the taper carries on
-    more = slicing.track(kd, axis[-1], axis[-1] - axis[0], rad, step=step, thickness=thickness, s0=nodes[-1][0],
-                         max_misses=2, max_growth=3.0, max_radius=1.5 * rad + 0.01, **_upper_stem(max_thickness))
-    line = np.vstack([axis, slicing.axis_points(more)])
-    rows = [sl.index[piece] for sl, piece in more]
-    rows.append(branches.tip_points(kd, line, radius=CROWN_TOP_RADIUS, max_length=CROWN_TOP_LENGTH))
-    return np.unique(np.concatenate(rows))
 
 
 def _drop_short(stems: list[Stem], tree_id: npt.NDArray[np.int32], height: FloatArray,
@@ -1201,7 +966,7 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
     if last is not None:
         sl, start, rad = last
         widest = UPPER_STEM_MAX_WIDENING * max(radius, dbh_radius)
-        upper = dict(max_radius=widest, **_upper_stem(max_thickness))
+        upper = dict(max_radius=widest, **crowns.upper_stem_options(max_thickness))
         for tsl, piece in slicing.track(p[wi], start, sl.tangent, rad, step=step, thickness=thickness, s0=sl.s,
                                         **upper):
             add(tsl, wi, piece, float(tsl.centre[2] - axis.base_z), tsl.thickness)
