@@ -257,6 +257,41 @@ def branched_tree():
     return vdt.PointCloud(np.vstack(parts)), true
 
 
+def test_a_crowns_alpha_shape_volume_on_request(branched_tree, tmp_path, capsys):
+    """With ``crown_alpha`` the trees gain ``crown_volume_alpha``: on a 24 cm
+    stem with two 7 cm branches in a V, the convex hull fills the V, an
+    alpha shape of 0.3 m keeps about the wood's own volume above the crown
+    base (gaps where branch and stem meet bridged), a 1 m one fills more."""
+    import pandas as pd
+
+    cloud, _ = branched_tree
+    plain = vdt.measure_plot(cloud, progress=False, method="limit")
+    assert "crown_volume_alpha" not in plain.trees
+    small = vdt.measure_plot(cloud, progress=False, method="limit", crown_alpha=0.3)
+    large = vdt.measure_plot(cloud, progress=False, method="limit", crown_alpha=1.0)
+    a, b, c = plain.trees.iloc[0], small.trees.iloc[0], large.trees.iloc[0]
+    cb = a["crown_base"]
+    wood = np.pi * 0.12**2 * (7.0 - cb) + 2 * np.pi * 0.035**2 * 2.0  # both branches leave at or above cb
+    assert 4.0 <= cb <= 4.5
+    assert 0.9 * wood < b["crown_volume_alpha"] < 1.4 * wood
+    assert b["crown_volume_alpha"] < c["crown_volume_alpha"] < a["crown_volume"]
+    assert b["crown_volume"] == a["crown_volume"]  # the hull's stays as it was
+    pd.testing.assert_frame_equal(small.trees.drop(columns="crown_volume_alpha"), plain.trees)
+    assert small.table2().loc["crown_volume_alpha", "n"] == 1
+    assert "crown_volume_alpha" not in plain.table2().index
+    with pytest.raises(ValueError, match="crown_alpha must be the alpha shape's radius in metres"):
+        vdt.measure_plot(cloud, progress=False, crown_alpha=0.0)
+    # from the command line
+    src = tmp_path / "tree.laz"
+    cloud.write(src)
+    assert main(["measure", str(src), "-o", str(tmp_path / "out"), "-q", "--method", "limit",
+                 "--crown-alpha", "0.3", "--no-points"]) == 0
+    table = pd.read_csv(tmp_path / "out" / "trees.csv")
+    assert table["crown_volume_alpha"].iloc[0] == pytest.approx(b["crown_volume_alpha"], rel=0.01)
+    assert main(["measure", str(src), "-o", str(tmp_path / "bad"), "-q", "--crown-alpha", "-1"]) == 2
+    assert "crown_alpha must be" in capsys.readouterr().err
+
+
 def test_branches_traced_on_request(branched_tree):
     cloud, true = branched_tree
     res = vdt.measure_plot(cloud, progress=False, method="limit", branch_step=0.25)

@@ -105,7 +105,7 @@ def measure(args: argparse.Namespace) -> int:
     try:
         result = measure_plot(args.input, step=args.step, thickness=args.thickness, method=args.method,
                               jobs=args.jobs, seed=args.seed, progress=not args.quiet,
-                              branch_step=0.25 if args.branches else None)
+                              branch_step=0.25 if args.branches else None, crown_alpha=args.crown_alpha)
     except (ValueError, TypeError, OSError) as e:
         print(f"vdt measure: {e}", file=sys.stderr)
         return 2
@@ -260,6 +260,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--branches", action="store_true",
                    help="trace first-order branches (experimental) for the branch columns and the skeletons; "
                         "they also carry interlocking crowns out to their branches' ends (a run 3 to 4 times as long)")
+    p.add_argument("--crown-alpha", type=float, default=None, metavar="M",
+                   help="also measure each crown's alpha-shape volume with this radius, m (e.g. 1.0): the "
+                        "crown_volume_alpha column, beside the convex hull's crown_volume")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     p.add_argument("-j", "--jobs", type=int, default=None, help="threads (default: all cores)")
     p = sub.add_parser("demo", help="simulate a 10-tree plot, measure it with the whole pipeline, compare with the truth")

@@ -47,7 +47,7 @@ FloatArray = npt.NDArray[np.float64]
 #: paper's Table 2. ``tilt_azimuth`` is left out: a mean of directions is
 #: not a mean of numbers.
 SUMMARY_COLUMNS = (
-    "height", "dbh", "crown_width_ns", "crown_width_ew", "crown_volume",
+    "height", "dbh", "crown_width_ns", "crown_width_ew", "crown_volume", "crown_volume_alpha",
     "n_branches", "branch_length_mean", "included_angle_mean", "tilt",
 )
 

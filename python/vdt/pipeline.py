@@ -108,7 +108,9 @@ class PlotResult:
             branches, m); ``stem_top`` (highest measured stem section, m of
             arc length); the metrics of the paper's Table 2:
             ``crown_width_ns``, ``crown_width_ew`` (m), ``crown_volume``
-            (convex hull of the points above the crown base, m³), ``tilt``
+            (convex hull of the points above the crown base, m³;
+            ``crown_volume_alpha`` too, their alpha shape's, with
+            ``crown_alpha``), ``tilt``
             and ``tilt_azimuth`` (degrees, base to the DBH section's centre),
             ``n_branches``, ``branch_length_mean`` (m) and
             ``included_angle_mean`` (degrees; with ``branch_step`` only);
@@ -356,6 +358,7 @@ def measure_plot(
     wood_radius: float = 0.1,
     min_tree_height: float = 2.0,
     branch_step: float | None = None,
+    crown_alpha: float | None = None,
     jobs: int | None = None,
     seed: int = 0,
     progress: bool | None = None,
@@ -429,6 +432,14 @@ def measure_plot(
         min_tree_height: A detected stem whose tree does not reach this
             height (m) is a stump, post or shrub: it goes to ``rejected``
             (kind ``"short"``) and its points to no tree.
+        crown_alpha: Radius (m) of an alpha shape of each crown, or None
+            (default) for none: ``trees`` gains ``crown_volume_alpha``,
+            the volume of the crown points' alpha shape
+            (:func:`vdt.metrics.crown_metrics`), which leaves out hollows
+            and gaps between branches wider than about twice the radius;
+            ``crown_volume`` stays the convex hull's. On simulated rubber
+            crowns 1 m gives about 0.8 of the hull. The triangulation takes
+            a few seconds per 100,000 crown points.
         jobs: Threads for the wood/leaf features and the tape (default all
             cores); results do not depend on it.
         seed: Seed of the stem fits, the branch seeds' line search and the
@@ -452,9 +463,13 @@ def measure_plot(
         raise ValueError(f"float_gap must be a length in metres >= 0 (0: no longer jumps), got {float_gap!r}")
     if jobs is not None and (int(jobs) != jobs or jobs < 1):
         raise ValueError(f"jobs must be a positive number of threads, got {jobs!r}")
+    if crown_alpha is not None and not (isinstance(crown_alpha, (int, float, np.number))
+                                        and np.isfinite(crown_alpha) and crown_alpha > 0):
+        raise ValueError(f"crown_alpha must be the alpha shape's radius in metres, > 0 (e.g. 1.0), or None for "
+                         f"no alpha shape, got {crown_alpha!r}")
     show = sys.stderr.isatty() if progress is None else bool(progress)
     params: dict[str, Any] = dict(step=step, thickness=thickness, max_thickness=max_thickness, dbh_height=dbh_height, band=tuple(band),
-                                  min_tree_height=min_tree_height, branch_step=branch_step,
+                                  min_tree_height=min_tree_height, branch_step=branch_step, crown_alpha=crown_alpha,
                                   voxel=voxel, max_gap=max_gap, float_gap=float_gap, leaf_cost=leaf_cost, use_existing_ground=use_existing_ground,
                                   method=method,
                                   noise=noise, fill_gaps=fill_gaps, wood_radius=wood_radius, jobs=jobs, seed=seed)
@@ -523,7 +538,7 @@ def measure_plot(
     crown_of = tree_of  # the trees' crowns: their points and those their twigs claim
     band_mid = 0.5 * (band[0] + band[1])
     slice_options = dict(band_mid=band_mid, step=step, thickness=thickness, max_thickness=max_thickness,
-                         dbh_height=dbh_height, branch_step=branch_step, seed=seed)
+                         dbh_height=dbh_height, branch_step=branch_step, crown_alpha=crown_alpha, seed=seed)
     if branch_step is not None and stems:
         # where crowns interlock, a tree's branches are followed on through
         # the plot's points past where its share of them stops, and the
@@ -638,9 +653,12 @@ def measure_plot(
     skeletons = _skeletons_and_tree_metrics(tree_rows, sections, branch_table, step, branch_step is not None)
     timings["skeleton"] = round(time.perf_counter() - t, 3)
     timings["total"] = round(time.perf_counter() - t_start, 3)
-    trees = pd.DataFrame(tree_rows, columns=_TREE_COLUMNS)
+    columns = list(_TREE_COLUMNS)
+    if crown_alpha is not None:  # asked for: the alpha shape's volume beside the hull's
+        columns.insert(columns.index("crown_volume") + 1, "crown_volume_alpha")
+    trees = pd.DataFrame(tree_rows, columns=columns)
     if not len(trees):  # typed even when empty, so tables and summaries of no trees still work
-        trees = trees.astype({c: float for c in _TREE_COLUMNS
+        trees = trees.astype({c: float for c in columns
                               if c not in ("tree_id", "dbh_completeness", "dbh_gap_filled", "status", "reason")})
         trees = trees.astype({"tree_id": int, "dbh_gap_filled": bool, "dbh_completeness": str, "status": str,
                               "reason": str})
@@ -699,9 +717,10 @@ def _slice_trees(stems: list[Stem], tree_of: npt.NDArray[np.int32], xyz: FloatAr
             cidx = crown_order[crown_bounds[stem.tree_id]:crown_bounds[stem.tree_id + 1]]
             cb = row["crown_base"] if np.isfinite(row["crown_base"]) else _crown_base(
                 xyz[cidx, :2], height[cidx], stem, options["band_mid"])
-            cm = crown_metrics(xyz[cidx], height[cidx], cb)
+            cm = crown_metrics(xyz[cidx], height[cidx], cb, alpha=options.get("crown_alpha"))
             top = xyz[cidx[np.argmax(height[cidx])], :2] + offset[:2]
-            row.update({k: cm[k] for k in ("height", "crown_width_ns", "crown_width_ew", "crown_volume")},
+            row.update({k: cm[k] for k in ("height", "crown_width_ns", "crown_width_ew", "crown_volume",
+                                           "crown_volume_alpha") if k in cm},
                        x_top=float(top[0]), y_top=float(top[1]))
         except Exception as e:  # the tree keeps its other measurements
             row["reason"] = _join(row["reason"], f"crown metrics failed: {e}")
