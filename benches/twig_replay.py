@@ -61,7 +61,7 @@ def capture(preset: str, seed: int) -> Path:
     reach, denoise = crowns.traced_reach, pipeline.remove_noise
 
     def keep(first: Any, xyz: Any, free: Any, branch_step: float, stem_step: float, thickness: float,
-             max_thickness: float, seed: int = 0) -> Any:
+             max_thickness: float, seed: int = 0, tops: Any = None) -> Any:
         _, _, jobs_meta, slice_members, branch_rows = first
         got.update(jobs_meta=jobs_meta, slice_members=slice_members, branch_rows=branch_rows, xyz=xyz.copy(),
                    free=free.copy(), branch_step=branch_step, thickness=thickness, seed=seed)
