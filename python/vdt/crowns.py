@@ -245,8 +245,8 @@ def top_seeds(nodes: dict[int, list[tuple[float, FloatArray, float]]], tops: tup
     and 25 instead of 23 stems measured to within 0.5 m of their tops."""
     kd, rows = tops
     out = {}
-    for tree_id, stem_nodes in nodes.items():
-        top = rows[stem_top(kd, stem_nodes, step, thickness, max_thickness)]
+    for tree_id, sections in nodes.items():
+        top = rows[stem_top(kd, sections, step, thickness, max_thickness)]
         top = top[top < n]
         if len(top):
             out[tree_id] = top

@@ -717,7 +717,7 @@ def _slice_trees(stems: list[Stem], tree_of: npt.NDArray[np.int32], xyz: FloatAr
             cidx = crown_order[crown_bounds[stem.tree_id]:crown_bounds[stem.tree_id + 1]]
             cb = row["crown_base"] if np.isfinite(row["crown_base"]) else _crown_base(
                 xyz[cidx, :2], height[cidx], stem, options["band_mid"])
-            cm = crown_metrics(xyz[cidx], height[cidx], cb, alpha=options.get("crown_alpha"))
+            cm = crown_metrics(xyz[cidx], height[cidx], cb, alpha=options["crown_alpha"])
             top = xyz[cidx[np.argmax(height[cidx])], :2] + offset[:2]
             row.update({k: cm[k] for k in ("height", "crown_width_ns", "crown_width_ew", "crown_volume",
                                            "crown_volume_alpha") if k in cm},
