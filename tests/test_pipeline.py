@@ -279,7 +279,7 @@ def test_a_crowns_alpha_shape_volume_on_request(branched_tree, tmp_path, capsys)
     pd.testing.assert_frame_equal(small.trees.drop(columns="crown_volume_alpha"), plain.trees)
     assert small.table2().loc["crown_volume_alpha", "n"] == 1
     assert "crown_volume_alpha" not in plain.table2().index
-    with pytest.raises(ValueError, match="crown_alpha must be the alpha shape's radius in metres"):
+    with pytest.raises(ValueError, match="crown_alpha must be a positive length in metres or None"):
         vdt.measure_plot(cloud, progress=False, crown_alpha=0.0)
     # from the command line
     src = tmp_path / "tree.laz"

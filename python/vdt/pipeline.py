@@ -463,10 +463,7 @@ def measure_plot(
         raise ValueError(f"float_gap must be a length in metres >= 0 (0: no longer jumps), got {float_gap!r}")
     if jobs is not None and (int(jobs) != jobs or jobs < 1):
         raise ValueError(f"jobs must be a positive number of threads, got {jobs!r}")
-    if crown_alpha is not None and not (isinstance(crown_alpha, (int, float, np.number))
-                                        and np.isfinite(crown_alpha) and crown_alpha > 0):
-        raise ValueError(f"crown_alpha must be the alpha shape's radius in metres, > 0 (e.g. 1.0), or None for "
-                         f"no alpha shape, got {crown_alpha!r}")
+    positive_lengths(allow_none=True, crown_alpha=crown_alpha)
     show = sys.stderr.isatty() if progress is None else bool(progress)
     params: dict[str, Any] = dict(step=step, thickness=thickness, max_thickness=max_thickness, dbh_height=dbh_height, band=tuple(band),
                                   min_tree_height=min_tree_height, branch_step=branch_step, crown_alpha=crown_alpha,
