@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import vdt
 from vdt import PointCloud, _core
 from vdt import ground as G
 from vdt.synthetic import plot
@@ -233,6 +234,59 @@ def test_a_stray_cluster_below_the_ground_is_not_the_terrain() -> None:
     np.testing.assert_allclose(G.dtm(pts[found]).height(xx, yy)[away], 0.1 * xx[away], atol=0.1)
 
 
+def _sparse_ground_scene() -> tuple[PointCloud, np.ndarray]:
+    """Ground on a 10 % slope scanned at 5 points per m2 (tens of cm apart,
+    as on the real spanner TLS_Clip), two dense stems, a dense low crown
+    3 m up, and 30 points of noise 1 to 3 m under the ground, each alone.
+    The points, and what each is: 0 ground, 1-2 stems, 3 crown, 4 noise."""
+    rng = np.random.default_rng(11)
+    g = rng.uniform(0, 20, (2000, 2))
+    parts = [np.c_[g, 0.1 * g[:, 0] + rng.normal(0, 0.01, len(g))]]
+    for cx, cy in ((6.0, 6.0), (14.0, 13.0)):
+        t, z = rng.uniform(0, 2 * np.pi, 60000), rng.uniform(0, 12, 60000)
+        parts.append(np.c_[cx + 0.3 * np.cos(t), cy + 0.3 * np.sin(t), 0.1 * cx + z])
+    crown = rng.uniform([3, 9, 3.0], [11, 12, 3.3], (60000, 3))
+    crown[:, 2] += 0.1 * crown[:, 0]
+    under = np.c_[rng.uniform(1, 19, (30, 2)), np.zeros(30)]
+    under[:, 2] = 0.1 * under[:, 0] - rng.uniform(1, 3, 30)
+    parts += [crown, under]
+    kind = np.concatenate([np.full(len(p), k) for k, p in enumerate(parts)])
+    return PointCloud(np.vstack(parts)), kind
+
+
+def test_ground_scanned_sparsely_is_given_back_from_the_noise_filter(monkeypatch: pytest.MonkeyPatch) -> None:
+    pc, kind = _sparse_ground_scene()
+    _, kept = G.remove_noise(pc)
+    assert (~kept[kind == 0]).mean() > 0.9  # the filter takes sparse ground for noise
+    back = G.dropped_ground(pc, kept)
+    assert back[(kind == 0) & ~kept].mean() > 0.95
+    assert not back[kind > 0].any()  # not the noise under the ground, nor anything else
+    xx, yy = np.meshgrid(np.linspace(1, 19, 10), np.linspace(1, 19, 10))
+    r = G.ground_stage(pc)
+    np.testing.assert_allclose(r.dtm.height(xx, yy), 0.1 * xx, atol=0.05)
+    assert not r.ground[kind[r.kept] == 3].any()
+    assert r.kept[kind == 0].mean() > 0.95 and not r.kept[kind == 4].any()
+    assert r.params["n_ground_back"] == int((r.kept & ~kept).sum()) > 1800
+    # and so does the pipeline, which runs the filter on its own
+    m = vdt.measure_plot(pc, progress=False, method="limit")
+    assert m.params["ground"]["n_ground_back"] == r.params["n_ground_back"]
+    assert len(m.trees) == 2
+    np.testing.assert_allclose(m.trees["z"], 0.1 * m.trees["x"], atol=0.1)  # the stems stand on the ground
+    # the file's own ground class is given back the same way
+    cls = np.where(kind == 0, G.GROUND_CLASS, 1).astype(np.uint8)
+    labelled = PointCloud(pc.xyz, {"classification": cls})
+    given = G.dropped_ground(labelled, kept)
+    assert given[(kind == 0) & ~kept].mean() > 0.95 and not given[kind > 0].any()
+    assert G.dropped_ground(pc, np.ones(len(kind), bool)).sum() == 0
+    with pytest.raises(ValueError, match="kept must be a mask of the cloud's"):
+        G.dropped_ground(pc, kept[:10])
+    # without it the crown 3 m up is the terrain, as on TLS_Clip
+    monkeypatch.setattr(G, "dropped_ground", lambda cloud, kept, **kw: np.zeros(len(kept), bool))
+    r = G.ground_stage(pc)
+    assert r.ground[kind[r.kept] == 3].sum() > 1000
+    assert np.abs(r.dtm.height(xx, yy) - 0.1 * xx).max() > 2.0
+
+
 def test_the_climb_limit_leaves_steep_terrain_alone(monkeypatch: pytest.MonkeyPatch) -> None:
     # a 30 degree slope with a 0.9 m step, no canopy: the climb limit (45
     # degrees between stretches, give or take 1 m) takes nothing from what the PMF finds
@@ -306,3 +360,10 @@ def test_bad_inputs_raise_clear_errors() -> None:
         G.remove_noise(PointCloud(pts[:5]), k=8)
     with pytest.raises(ValueError, match="use_existing"):
         G.ground_stage(PointCloud(pts), use_existing="yes")  # type: ignore[arg-type]
+
+
+def test_the_ground_modules_examples_run() -> None:
+    import doctest
+
+    failed, tried = doctest.testmod(G, raise_on_error=False, verbose=False)
+    assert tried >= 2 and failed == 0

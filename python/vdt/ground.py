@@ -1,7 +1,9 @@
 """Pipeline stages 1-2: noise removal, ground classification, terrain model
 and heights above ground.
 
-1. :func:`remove_noise` drops isolated points (statistical outlier removal).
+1. :func:`remove_noise` drops isolated points (statistical outlier removal);
+   :func:`dropped_ground` gives back those of them that are ground scanned
+   sparsely, which the filter cannot tell from noise.
 2. :func:`classify_ground` marks ground points with the progressive
    morphological filter (PMF) of Zhang et al. (2003), the filter the seed
    paper used; :func:`dtm` rasterises the ground into a terrain model and
@@ -36,6 +38,7 @@ __all__ = [
     "DTM",
     "GroundResult",
     "classify_ground",
+    "dropped_ground",
     "dtm",
     "ground_stage",
     "normalise_heights",
@@ -63,6 +66,14 @@ TERRAIN_CANDIDATES = 5
 #: :data:`TERRAIN_ROUGHNESS` below it (noise, a stray cluster): under a
 #: crown taken for terrain there stand whole stems.
 TERRAIN_MAX_BELOW = 0.01
+#: A point the noise filter dropped may be ground when at least
+#: :data:`GROUND_BACK_NEIGHBOURS` other dropped points lie within
+#: :data:`GROUND_BACK_RADIUS` (m) of it horizontally and
+#: :data:`GROUND_BACK_RISE` (m) of its level: a surface scanned sparsely,
+#: not an isolated point (:func:`dropped_ground`).
+GROUND_BACK_RADIUS = 1.0
+GROUND_BACK_NEIGHBOURS = 3
+GROUND_BACK_RISE = 0.3
 #: Points per k-nearest-neighbour query; bounds memory to ~ chunk * (k+1) * 16 bytes.
 _CHUNK = 262_144
 
@@ -428,6 +439,78 @@ def _one_terrain(z: FloatArray, ground: BoolArray, cell: float, slope: float, po
     return (out, *bounds(out))
 
 
+def dropped_ground(
+    cloud: PointCloud,
+    kept: BoolArray,
+    *,
+    use_existing: bool | Literal["auto"] = "auto",
+    **pmf: Any,
+) -> BoolArray:
+    """Of the points the noise filter dropped (``~kept``), those that lie on the ground.
+
+    Where the ground was scanned sparsely (a clip thinned, far from the
+    scanners, under dense understorey) its points lie tens of centimetres
+    apart, while a stem's lie millimetres apart: to the statistical outlier
+    removal (:func:`remove_noise`) they look isolated. On the real spanner
+    ``TLS_Clip.laz`` it dropped the lowest points of 655 of its 701 square
+    metres; the PMF then took a stem's underside 4 m up for terrain, and a
+    tree was measured from there. Yet ground seen sparsely is still a
+    surface, where the noise the filter is there for lies alone: a dropped
+    point with at least :data:`GROUND_BACK_NEIGHBOURS` other dropped points
+    within :data:`GROUND_BACK_RADIUS` of it horizontally and
+    :data:`GROUND_BACK_RISE` of its level is scanned surface. The PMF
+    (:func:`classify_ground`, ``pmf``) runs on the kept points with those,
+    or the file's ground class is read, as :func:`ground_stage` would; the
+    dropped points it calls ground are the answer. Noise under the ground,
+    which would pull the PMF's surface down, is left out before it runs.
+
+    Args:
+        cloud: The unfiltered points (metres).
+        kept: The noise filter's mask over ``cloud`` (:func:`remove_noise`).
+        use_existing: Whether the file's ground class stands for the PMF,
+            as in :func:`ground_stage`.
+        pmf: :func:`classify_ground` settings (metres).
+
+    Returns:
+        Boolean mask over ``cloud``, ``True`` for dropped points on the ground.
+
+    Example:
+        >>> rng = np.random.default_rng(0)
+        >>> floor = np.c_[rng.uniform(0, 10, (400, 2)), np.zeros(400)]     # 4 points per m2
+        >>> stem = np.c_[rng.normal(5, 0.01, (20000, 2)), rng.uniform(0, 5, 20000)]
+        >>> pc = PointCloud(np.vstack([floor, stem]))
+        >>> _, kept = remove_noise(pc)
+        >>> int((~kept[:400]).sum()) > 300, int(dropped_ground(pc, kept)[:400].sum()) > 300
+        (True, True)
+    """
+    xyz = _xyz(cloud, "dropped_ground")
+    kept = np.asarray(kept, dtype=bool)
+    if kept.shape != (len(xyz),):
+        raise ValueError(f"dropped_ground: kept must be a mask of the cloud's {len(xyz)} points, got shape {kept.shape}")
+    out = np.zeros(len(xyz), bool)
+    dropped = np.flatnonzero(~kept)
+    if len(dropped) == 0:
+        return out
+    # a ball in coordinates whose heights are stretched: GROUND_BACK_RADIUS
+    # across, GROUND_BACK_RISE up and down
+    q = xyz[dropped] * np.array([1.0, 1.0, GROUND_BACK_RADIUS / GROUND_BACK_RISE])
+    # the nearest few only: in a crown the dropped points lie hundreds to a ball
+    dist, _ = cKDTree(q).query(q, k=GROUND_BACK_NEIGHBOURS + 1, distance_upper_bound=GROUND_BACK_RADIUS)
+    surface = dropped[np.isfinite(dist[:, -1])]
+    if len(surface) == 0:
+        return out
+    existing = _existing_ground(cloud, use_existing)
+    if existing is not None:
+        out[surface[existing[surface]]] = True
+        return out
+    tried = kept.copy()
+    tried[surface] = True
+    on = np.zeros(len(xyz), bool)
+    on[tried] = classify_ground(xyz[tried], **pmf)
+    out[surface[on[surface]]] = True
+    return out
+
+
 # --------------------------------------------------------------------------
 # 3. Terrain model
 
@@ -586,8 +669,10 @@ class GroundResult:
         ground: Ground mask over ``cloud``.
         dtm: The terrain model from the ground points.
         height: Height above the terrain of every point of ``cloud`` (m).
-        params: The settings used, and ``"source"``: ``"existing"`` (the
-            file's class 2) or ``"pmf"``.
+        params: The settings used; ``"source"``: ``"existing"`` (the
+            file's class 2) or ``"pmf"``; with ``denoise``,
+            ``"n_ground_back"``: how many points the noise filter dropped
+            were given back as ground (:func:`dropped_ground`).
         timings: Seconds per step (``noise``, ``ground``, ``dtm``, ``height``, ``total``).
         kept: Mask over the input cloud of the points in :attr:`cloud` (all
             ``True`` without noise removal): how results map back to the input.
@@ -600,6 +685,21 @@ class GroundResult:
     params: dict[str, Any]
     timings: dict[str, float]
     kept: BoolArray | None = None
+
+
+def _existing_ground(cloud: PointCloud, use_existing: bool | Literal["auto"]) -> BoolArray | None:
+    """The file's ground (class 2) over ``cloud`` if :func:`ground_stage`
+    is to keep it (``use_existing``), else None (the PMF's turn)."""
+    cls = cloud.attributes.get("classification")
+    existing = None if cls is None else (np.asarray(cls) == GROUND_CLASS)
+    if use_existing is True and (existing is None or not existing.any()):
+        raise ValueError(
+            "no ground points: use_existing=True but the cloud has no classification 2 points; "
+            "pass use_existing=False to classify the ground with the PMF"
+        )
+    if existing is not None and (use_existing is True or (use_existing == "auto" and existing.mean() >= 0.01)):
+        return existing
+    return None
 
 
 def ground_stage(
@@ -627,6 +727,8 @@ def ground_stage(
             ``True``: always keep it; ``False``: always run the PMF.
         denoise: Run :func:`remove_noise` first (``k``, ``std_ratio``); the PMF's
             minimum surface is pulled down by any point below the ground.
+            The dropped points that lie on the ground, scanned sparsely,
+            are given back (:func:`dropped_ground`).
         cell, max_window, slope, initial_distance, max_distance, growth:
             :func:`classify_ground` (metres).
         dtm_cell, statistic: :func:`dtm` (metres).
@@ -645,27 +747,25 @@ def ground_stage(
     )
     timings: dict[str, float] = {}
     t0 = t = time.perf_counter()
+    existing = _existing_ground(cloud, use_existing)
     kept = np.ones(len(cloud), bool)
+    pmf = dict(cell=cell, max_window=max_window, slope=slope, initial_distance=initial_distance,
+               max_distance=max_distance, growth=growth)
     if denoise:
-        cloud, kept = remove_noise(cloud, k=k, std_ratio=std_ratio)
+        _, kept = remove_noise(cloud, k=k, std_ratio=std_ratio)
+        back = dropped_ground(cloud, kept, use_existing=use_existing, **pmf)
+        params["n_ground_back"] = int(back.sum())
+        kept |= back
+        cloud = cloud.subset(kept)
+        existing = None if existing is None else existing[kept]
     timings["noise"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    cls = cloud.attributes.get("classification")
-    existing = None if cls is None else (np.asarray(cls) == GROUND_CLASS)
-    if use_existing is True and (existing is None or not existing.any()):
-        raise ValueError(
-            "no ground points: use_existing=True but the cloud has no classification 2 points; "
-            "pass use_existing=False to classify the ground with the PMF"
-        )
-    keep = existing is not None and (use_existing is True or (use_existing == "auto" and existing.mean() >= 0.01))
-    if keep:
-        assert existing is not None
+    if existing is not None:
         ground = existing
         params["source"] = "existing"
     else:
-        ground = classify_ground(cloud, cell=cell, max_window=max_window, slope=slope,
-                                 initial_distance=initial_distance, max_distance=max_distance, growth=growth)
+        ground = classify_ground(cloud, **pmf)
         params["source"] = "pmf"
     timings["ground"] = time.perf_counter() - t
 

@@ -41,7 +41,7 @@ from scipy.spatial import cKDTree
 
 from . import branches, crowns, slicing
 from .export import atomic_path, write_csv
-from .ground import ground_stage, remove_noise
+from .ground import dropped_ground, ground_stage, remove_noise
 from .pointcloud import PointCloud, positive_lengths
 from .metrics import branch_metrics, crown_metrics, plot_summary, stem_tilt
 from .segmentation import Stem, claim_round, detect_stems, segment_trees
@@ -504,6 +504,11 @@ def measure_plot(
     # noise removal first and on its own, so that the full cloud can be let
     # go before the ground stage's own copies are made: a plot is hundreds of MB
     denoised, kept_mask = remove_noise(local)
+    on_ground = dropped_ground(local, kept_mask, use_existing=use_existing_ground)
+    if on_ground.any():  # ground scanned sparsely, which the filter took for noise
+        del denoised
+        kept_mask |= on_ground
+        denoised = local.subset(kept_mask)
     kept_idx = np.flatnonzero(kept_mask)
     dropped_idx = np.flatnonzero(~kept_mask)
     dropped_xyz = local.xyz[dropped_idx]
@@ -511,7 +516,8 @@ def measure_plot(
     g = ground_stage(denoised, use_existing=use_existing_ground, denoise=False)
     del denoised
     xyz, height = g.cloud.xyz, g.height
-    params["ground"] = {**g.params, "denoise": True, "noise_filter": {"k": 8, "std_ratio": 3.0}}
+    params["ground"] = {**g.params, "denoise": True, "noise_filter": {"k": 8, "std_ratio": 3.0},
+                        "n_ground_back": int(on_ground.sum())}
     t = stage("ground", t)
 
     # wood and leaf before the trees: the segmentation's paths keep to wood
