@@ -223,6 +223,23 @@ def test_short_stems_are_rejected_not_trees():
     assert (res.labels["tree_id"][-len(stump):] == 0).all()
 
 
+def test_a_squat_tree_is_noted_as_such():
+    """A 3 m cylinder of 0.6 m (a stump of a big tree, a rock) is tall enough
+    to be a tree, but 5 times its DBH tall: noted, and still measured; the
+    6 m stem of 0.24 m beside it (25 times) is not."""
+    rng = np.random.default_rng(4)
+    xy = rng.uniform(-3, 3, (40000, 2))
+    parts = [np.c_[xy, rng.normal(0, 0.005, len(xy))]]
+    for x, r, top, n in ((-1.0, 0.12, 6.0, 60000), (1.5, 0.3, 3.0, 60000)):
+        parts.append(_tube(rng, [x, 0.5, 0.02], [0, 0, 1], r, top, n))
+    res = vdt.measure_plot(vdt.PointCloud(np.vstack(parts)), progress=False, method="limit")
+    t = res.trees.sort_values("x").reset_index(drop=True)
+    assert len(t) == 2 and (t.status == "ok").all()
+    assert t.dbh.tolist() == pytest.approx([0.24, 0.6], abs=0.01)
+    assert "squat" not in t.reason[0]
+    assert "squat: 3.0 m tall with a DBH of 0.60 m (under 10 times it)" in t.reason[1]
+
+
 def _tube(rng, p0, d, r, length, n):
     """``n`` points on the surface of a tube of radius ``r`` from ``p0`` along ``d``."""
     d = np.asarray(d, float) / np.linalg.norm(d)

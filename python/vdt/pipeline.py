@@ -88,6 +88,12 @@ MIN_COMPONENT_POINTS = 10
 #: A stem cut with fewer points than this is cut again twice as thick, up
 #: to ``max_thickness``.
 MIN_SLICE_POINTS = 40
+#: A tree whose height is under this many times its DBH is noted as squat:
+#: trees stand 20 to 100 times their DBH tall, open-grown ones seldom under
+#: 15, while a stump, a rock, clutter taken for a stem, or a tree whose top
+#: the cloud cuts off stands lower (on the real MLS_Clip: 2.7 m with a DBH
+#: of 0.59 m). Only a note: the tree keeps its measurements.
+MIN_SLENDERNESS = 10.0
 
 
 @dataclass
@@ -116,7 +122,9 @@ class PlotResult:
             ``included_angle_mean`` (degrees; with ``branch_step`` only);
             ``stem_volume`` (the stem skeleton's frusta, m³); ``n_points``,
             ``n_wood``, ``n_sections``; ``status`` (``"ok"``, ``"no_dbh"`` or
-            ``"failed"``) and ``reason``.
+            ``"failed"``) and ``reason`` (why a tree failed or has no DBH,
+            and notes on one that is measured: a stem axis from all its
+            points, sections stopped, a squat tree (:data:`MIN_SLENDERNESS`)).
         sections: One row per measured slice component: ``section_id``,
             ``tree_id``, ``branch_id`` (0 the stem, 1, 2, ... a traced
             first-order branch, -1 a cut), ``s`` (arc length, m: along the
@@ -1127,6 +1135,10 @@ def _finish_trees(rows: list[dict[str, Any]], sections: pd.DataFrame, xys: list[
             row["status"], row["reason"] = "no_dbh", _join(row["reason"], f"DBH slice not measured: {d['error']}")
             continue
         row["dbh"], row["dbh_area"] = d["girth_diameter"], d["area_diameter"]
+        if row["height"] < MIN_SLENDERNESS * row["dbh"]:
+            row["reason"] = _join(row["reason"], f"squat: {row['height']:.1f} m tall with a DBH of {row['dbh']:.2f} m "
+                                  f"(under {MIN_SLENDERNESS:.0f} times it): a stump, a rock or clutter taken for a "
+                                  "stem, or a tree whose top the cloud cuts off?")
 
 
 def _join(a: str, b: str) -> str:
