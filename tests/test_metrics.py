@@ -275,6 +275,7 @@ GOOD = np.random.default_rng(7).uniform(0, 3, (20, 3))
         (GOOD, GOOD[:, 2], 1.0, {"alpha": 0.0}, "alpha must be a positive"),
         (GOOD, GOOD[:, 2], 1.0, {"alpha": -1.0}, "alpha must be a positive"),
         (GOOD, GOOD[:, 2], 1.0, {"trim": 50.0}, r"trim must be a percentage in \[0, 50\)"),
+        (GOOD, GOOD[:, 2], 1.0, {"base_z": float("nan")}, "base_z must be a finite number in metres"),
         ([["a", "b", "c"]], [1.0], 1.0, {}, "xyz must be numbers"),
     ],
 )

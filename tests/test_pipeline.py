@@ -240,6 +240,26 @@ def test_a_squat_tree_is_noted_as_such():
     assert "squat: 3.0 m tall with a DBH of 0.60 m (under 10 times it)" in t.reason[1]
 
 
+def test_height_is_from_the_ground_at_the_stems_foot_on_a_slope():
+    """On a 20 % slope, a 6 m stem whose highest point is the tip of a
+    branch reaching 1.8 m upslope: the tree's height is that tip above the
+    ground at the stem's foot, as foresters take it (and the simulator's
+    truth), not above the ground under the tip, 0.36 m higher."""
+    rng = np.random.default_rng(6)
+    xy = rng.uniform(-4, 4, (40000, 2))
+    ground = np.c_[xy, 0.2 * xy[:, 0] + rng.normal(0, 0.005, len(xy))]
+    stem = _tube(rng, [0, 0, -0.1], [0, 0, 1], 0.12, 6.1, 80000)
+    d = np.array([1.0, 0.0, 1.0]) / np.sqrt(2)
+    branch = _tube(rng, [0, 0, 5.0], d, 0.04, 2.5, 20000)
+    branch = branch[np.hypot(branch[:, 0], branch[:, 1]) > 0.12]
+    res = vdt.measure_plot(vdt.PointCloud(np.vstack([ground, stem, branch])), progress=False, method="limit")
+    t = res.trees.iloc[0]
+    tip = branch[np.argmax(branch[:, 2])]
+    assert t["z"] == pytest.approx(0.0, abs=0.03)
+    assert t["height"] == pytest.approx(tip[2], abs=0.05)  # about 6.8 m; above the ground under the tip 6.4
+    assert (t["x_top"], t["y_top"]) == pytest.approx((tip[0], tip[1]), abs=0.05)
+
+
 def _tube(rng, p0, d, r, length, n):
     """``n`` points on the surface of a tube of radius ``r`` from ``p0`` along ``d``."""
     d = np.asarray(d, float) / np.linalg.norm(d)

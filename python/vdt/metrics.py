@@ -147,6 +147,7 @@ def crown_metrics(
     *,
     alpha: float | None = None,
     trim: float = 0.0,
+    base_z: float | None = None,
 ) -> dict[str, float]:
     """Height, crown widths and crown volume of ONE tree from its points.
 
@@ -158,8 +159,14 @@ def crown_metrics(
 
     Values (a dict):
 
-    - ``height``: the highest point above the terrain, ``max(height)`` over
-      all the points (m); the truth's: highest mesh point above the stem base.
+    - ``height``: with ``base_z``, the tree height as foresters take it:
+      from the ground at the stem's foot to the highest point, ``max(z) -
+      base_z`` (m; the simulator's truth too: its highest mesh point above
+      the stem base). Without, the highest point above the terrain under
+      it, ``max(height)``: the same on level ground, but on a slope the
+      ground under a crown's top, metres off the stem, stands higher or
+      lower than at the foot, by the slope times that offset (10 % and 2 m:
+      0.2 m).
     - ``crown_width_ns``: extent of the crown points along y, north-south (m).
     - ``crown_width_ew``: extent along x, east-west (m).
     - ``crown_volume``: volume of the convex hull of the crown points
@@ -204,6 +211,8 @@ def crown_metrics(
         alpha: Radius (m) of the alpha shape, or None for no alpha volume.
         trim: Percent of the crown points left out at each end of each axis
             for the widths (0 <= trim < 50; default 0: full extent).
+        base_z: The ground's z at the stem's foot (m, the frame of ``xyz``),
+            or None (see ``height`` above).
 
     Returns:
         A dict of floats: ``height``, ``crown_width_ns``, ``crown_width_ew``,
@@ -212,7 +221,8 @@ def crown_metrics(
     Raises:
         ValueError: ``xyz`` empty, not ``(n, 3)`` or not finite; ``height``
             not ``(n,)`` or not finite; ``crown_base`` not a finite number;
-            ``alpha`` not positive; ``trim`` outside ``[0, 50)``.
+            ``alpha`` not positive; ``trim`` outside ``[0, 50)``; ``base_z``
+            not a finite number.
 
     Example:
         >>> import numpy as np
@@ -221,6 +231,8 @@ def crown_metrics(
         >>> m = crown_metrics(cube, cube[:, 2], crown_base=3.0, alpha=5.0)
         >>> m["height"], m["crown_width_ns"], round(m["crown_volume"], 6), round(m["crown_volume_alpha"], 6)
         (5.0, 2.0, 8.0, 8.0)
+        >>> crown_metrics(cube, cube[:, 2] - 0.5, crown_base=3.0, base_z=-0.2)["height"]   # ground at the foot 0.2 m down, under the crown 0.5 m up
+        5.2
     """
     func = "crown_metrics"
     p = _points(xyz, func)
@@ -240,7 +252,10 @@ def crown_metrics(
         raise ValueError(f"{func}: trim must be a percentage in [0, 50) (0: full extent), got {trim!r}")
 
     crown = p[h >= cb]
-    out: dict[str, float] = {"height": float(h.max()), "crown_width_ns": math.nan,
+    if base_z is not None:
+        base_z = _scalar(base_z, "base_z", func)
+    top = float(h.max()) if base_z is None else float(p[:, 2].max() - base_z)
+    out: dict[str, float] = {"height": top, "crown_width_ns": math.nan,
                              "crown_width_ew": math.nan, "crown_volume": math.nan}
     if alpha is not None:
         out["crown_volume_alpha"] = math.nan

@@ -108,9 +108,11 @@ class PlotResult:
             1.3 m along the stem, m), ``dbh_area`` (its area-equivalent
             diameter), ``dbh_circle`` (a geometric circle fit to the same
             points, for comparison), ``dbh_completeness`` (ideal / medium /
-            low), ``dbh_gap_filled``; ``height`` (highest point above the
-            terrain, m) and ``x_top``, ``y_top`` (where that point stands,
-            input coordinates); ``crown_base`` (estimated height of the lowest
+            low), ``dbh_gap_filled``; ``height`` (from the ground at the
+            stem's foot to the highest point, m, as foresters take it; on a
+            slope not the height above the ground under the top) and
+            ``x_top``, ``y_top`` (where that point stands, input
+            coordinates); ``crown_base`` (estimated height of the lowest
             branches, m); ``stem_top`` (highest measured stem section, m of
             arc length); the metrics of the paper's Table 2:
             ``crown_width_ns``, ``crown_width_ew`` (m), ``crown_volume``
@@ -728,8 +730,11 @@ def _slice_trees(stems: list[Stem], tree_of: npt.NDArray[np.int32], xyz: FloatAr
             cidx = crown_order[crown_bounds[stem.tree_id]:crown_bounds[stem.tree_id + 1]]
             cb = row["crown_base"] if np.isfinite(row["crown_base"]) else _crown_base(
                 xyz[cidx, :2], height[cidx], stem, options["band_mid"])
-            cm = crown_metrics(xyz[cidx], height[cidx], cb, alpha=options["crown_alpha"])
-            top = xyz[cidx[np.argmax(height[cidx])], :2] + offset[:2]
+            # the height from the ground at the stem's foot, as foresters take it
+            # (and the simulator's truth): not from the ground under the top
+            foot = row["z"] - offset[2] if np.isfinite(row["z"]) else None
+            cm = crown_metrics(xyz[cidx], height[cidx], cb, alpha=options["crown_alpha"], base_z=foot)
+            top = xyz[cidx[np.argmax(height[cidx] if foot is None else xyz[cidx, 2])], :2] + offset[:2]
             row.update({k: cm[k] for k in ("height", "crown_width_ns", "crown_width_ew", "crown_volume",
                                            "crown_volume_alpha") if k in cm},
                        x_top=float(top[0]), y_top=float(top[1]))
