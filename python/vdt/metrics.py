@@ -231,7 +231,8 @@ def crown_metrics(
         >>> m = crown_metrics(cube, cube[:, 2], crown_base=3.0, alpha=5.0)
         >>> m["height"], m["crown_width_ns"], round(m["crown_volume"], 6), round(m["crown_volume_alpha"], 6)
         (5.0, 2.0, 8.0, 8.0)
-        >>> crown_metrics(cube, cube[:, 2] - 0.5, crown_base=3.0, base_z=-0.2)["height"]   # ground at the foot 0.2 m down, under the crown 0.5 m up
+        >>> # the ground 0.2 m down at the stem's foot, 0.5 m up under the crown
+        >>> crown_metrics(cube, cube[:, 2] - 0.5, crown_base=3.0, base_z=-0.2)["height"]
         5.2
     """
     func = "crown_metrics"
