@@ -260,6 +260,27 @@ def test_height_is_from_the_ground_at_the_stems_foot_on_a_slope():
     assert (t["x_top"], t["y_top"]) == pytest.approx((tip[0], tip[1]), abs=0.05)
 
 
+def test_a_dbh_unlike_the_stem_round_it_is_noted():
+    """A 24 cm stem with a swelling on one side from 1.22 to 1.38 m (8 cm
+    out at most): the tape reads the swollen slice, 29 cm, and the tree's
+    reason says its sections round it read 24 cm (foresters measure above
+    and below a swelling); without the swelling, no note."""
+    rng = np.random.default_rng(8)
+    xy = rng.uniform(-3, 3, (40000, 2))
+    ground = np.c_[xy, rng.normal(0, 0.005, len(xy))]
+    stem = _tube(rng, [0, 0, 0.02], [0, 0, 1], 0.12, 6.0, 80000)
+    plain = vdt.measure_plot(vdt.PointCloud(np.vstack([ground, stem])), progress=False, method="limit").trees.iloc[0]
+    band = (stem[:, 2] > 1.22) & (stem[:, 2] < 1.38)
+    t, z = rng.uniform(-np.pi, np.pi, 4000), rng.uniform(1.22, 1.38, 4000)
+    r = 0.12 + 0.08 * np.clip(np.cos(t), 0, None) ** 2
+    swelling = np.c_[r * np.cos(t), r * np.sin(t), z]
+    res = vdt.measure_plot(vdt.PointCloud(np.vstack([ground, stem[~band], swelling])), progress=False, method="limit")
+    t = res.trees.iloc[0]
+    assert plain["dbh"] == pytest.approx(0.24, abs=0.003) and "DBH slice reads" not in plain["reason"]
+    assert t["status"] == "ok" and t["dbh"] == pytest.approx(0.29, abs=0.01)
+    assert "the DBH slice reads 0.29" in t["reason"] and "within 1.25 m of it 0.240 m (median)" in t["reason"]
+
+
 def _tube(rng, p0, d, r, length, n):
     """``n`` points on the surface of a tube of radius ``r`` from ``p0`` along ``d``."""
     d = np.asarray(d, float) / np.linalg.norm(d)

@@ -94,6 +94,15 @@ MIN_SLICE_POINTS = 40
 #: the cloud cuts off stands lower (on the real MLS_Clip: 2.7 m with a DBH
 #: of 0.59 m). Only a note: the tree keeps its measurements.
 MIN_SLENDERNESS = 10.0
+#: A DBH that differs from the median of the stem's other closed sections
+#: within :data:`DBH_AROUND` (m, along the stem) of breast height by more
+#: than this share is noted: a swelling, a branch or clutter at breast
+#: height, or slices too sparse to agree (on the simulated rubber plots
+#: the DBH stays within 5.3 % of that median; on the real pine_plot, whose
+#: stems hold 25 to 85 points a slice, 4 trees in 15 are noted, one reading
+#: 9.8 cm among sections of 11 to 22 cm). Only a note.
+DBH_MAX_DEPARTURE = 0.10
+DBH_AROUND = 1.25
 
 
 @dataclass
@@ -126,7 +135,8 @@ class PlotResult:
             ``n_wood``, ``n_sections``; ``status`` (``"ok"``, ``"no_dbh"`` or
             ``"failed"``) and ``reason`` (why a tree failed or has no DBH,
             and notes on one that is measured: a stem axis from all its
-            points, sections stopped, a squat tree (:data:`MIN_SLENDERNESS`)).
+            points, sections stopped, a DBH unlike the stem round it
+            (:data:`DBH_MAX_DEPARTURE`), a squat tree (:data:`MIN_SLENDERNESS`)).
         sections: One row per measured slice component: ``section_id``,
             ``tree_id``, ``branch_id`` (0 the stem, 1, 2, ... a traced
             first-order branch, -1 a cut), ``s`` (arc length, m: along the
@@ -1140,6 +1150,14 @@ def _finish_trees(rows: list[dict[str, Any]], sections: pd.DataFrame, xys: list[
             row["status"], row["reason"] = "no_dbh", _join(row["reason"], f"DBH slice not measured: {d['error']}")
             continue
         row["dbh"], row["dbh_area"] = d["girth_diameter"], d["area_diameter"]
+        around = stem[stem["closed"] & ~stem["is_dbh"] & ((stem["s"] - d["s"]).abs() <= DBH_AROUND)]
+        if len(around) >= 3:
+            m = float(np.median(around["girth_diameter"]))
+            if abs(row["dbh"] / m - 1.0) > DBH_MAX_DEPARTURE:
+                row["reason"] = _join(row["reason"], f"the DBH slice reads {row['dbh']:.3f} m, the stem's other sections "
+                                      f"within {DBH_AROUND:g} m of it {m:.3f} m (median): a swelling, a branch or "
+                                      "clutter at breast height, or slices too sparse to agree (see their completeness "
+                                      "in the sections)")
         if row["height"] < MIN_SLENDERNESS * row["dbh"]:
             row["reason"] = _join(row["reason"], f"squat: {row['height']:.1f} m tall with a DBH of {row['dbh']:.2f} m "
                                   f"(under {MIN_SLENDERNESS:.0f} times it): a stump, a rock or clutter taken for a "
