@@ -91,7 +91,7 @@ MIN_SLICE_POINTS = 40
 #: A tree whose height is under this many times its DBH is noted as squat:
 #: trees stand 20 to 100 times their DBH tall, open-grown ones seldom under
 #: 15, while a stump, a rock, clutter taken for a stem, or a tree whose top
-#: the cloud cuts off stands lower (on the real MLS_Clip: 2.7 m with a DBH
+#: the cloud cuts off stands lower (on the real MLS_Clip: 2.6 m with a DBH
 #: of 0.59 m). Only a note: the tree keeps its measurements.
 MIN_SLENDERNESS = 10.0
 #: A DBH that differs from the median of the stem's other closed sections
