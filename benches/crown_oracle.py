@@ -41,10 +41,10 @@ def _helped(mode: str, truth: dict[str, Any]) -> tuple[Any, Any]:
     """``crowns.traced_reach`` with its twigs helped by the truth
     (``truth``: each scan point's tree and part, each tree's parts'
     first-order branch, and the rows the noise filter kept, filled in as
-    the run goes); and ``remove_noise``, wrapped to record those rows."""
+    the run goes); and ``filter_noise``, wrapped to record those rows."""
     from vdt import crowns, pipeline
 
-    reach, denoise = crowns.traced_reach, pipeline.remove_noise
+    reach, denoise = crowns.traced_reach, pipeline.filter_noise
 
     def kept_rows(cloud: Any, *args: Any, **kwargs: Any) -> Any:
         out = denoise(cloud, *args, **kwargs)
@@ -92,8 +92,8 @@ def main() -> None:
 
     mode, preset, seeds = args[0], args[1], [int(s) for s in args[2:]]
     truth: dict[str, Any] = {}
-    saved = crowns.traced_reach, pipeline.remove_noise
-    crowns.traced_reach, pipeline.remove_noise = _helped(mode, truth)
+    saved = crowns.traced_reach, pipeline.filter_noise
+    crowns.traced_reach, pipeline.filter_noise = _helped(mode, truth)
     runs = []
     print(sm.HEAD)
     try:
@@ -106,7 +106,7 @@ def main() -> None:
             runs.append(sm.evaluate(preset, seed, 0, scanned=(scene, scan)))
             print(sm.row(f"{mode}: {preset} seed {seed}", runs[-1]), flush=True)
     finally:
-        crowns.traced_reach, pipeline.remove_noise = saved
+        crowns.traced_reach, pipeline.filter_noise = saved
     if len(runs) > 1:
         print(sm.row(f"**{mode}: {preset}, {len(runs)} seeds**", sm.pool(runs)), flush=True)
 

@@ -34,7 +34,7 @@ import numpy as np
 
 
 def main() -> None:
-    from vdt.ground import ground_stage, remove_noise
+    from vdt.ground import filter_noise, ground_stage
     from vdt.pipeline import PATH_WOOD_THRESHOLD
     from vdt.pointcloud import PointCloud
     from vdt.segmentation import detect_stems, segment_trees
@@ -52,7 +52,7 @@ def main() -> None:
         cloud = scan.points
         # the pipeline's order of stages, on coordinates shifted as it shifts them
         offset = np.floor(cloud.xyz.min(axis=0))
-        denoised, kept = remove_noise(PointCloud(cloud.xyz - offset, cloud.attributes, dict(cloud.meta)))
+        denoised, kept, _ = filter_noise(PointCloud(cloud.xyz - offset, cloud.attributes, dict(cloud.meta)))
         g = ground_stage(denoised, denoise=False)
         xyz, height = g.cloud.xyz, g.height
         above = np.flatnonzero(~g.ground)

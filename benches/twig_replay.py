@@ -58,7 +58,7 @@ def capture(preset: str, seed: int) -> Path:
     from vdt.synthetic import plot
 
     got: dict[str, Any] = {}
-    reach, denoise = crowns.traced_reach, pipeline.remove_noise
+    reach, denoise = crowns.traced_reach, pipeline.filter_noise
 
     def keep(first: Any, xyz: Any, free: Any, branch_step: float, stem_step: float, thickness: float,
              max_thickness: float, seed: int = 0, tops: Any = None) -> Any:
@@ -74,13 +74,13 @@ def capture(preset: str, seed: int) -> Path:
 
     scene = plot(preset, seed=seed)
     scan = scene.scan(seed=seed)
-    crowns.traced_reach, pipeline.remove_noise = keep, kept_rows
+    crowns.traced_reach, pipeline.filter_noise = keep, kept_rows
     try:
         vdt.measure_plot(scan, progress=False, branch_step=0.25, seed=0)
     except _Captured:
         pass
     finally:
-        crowns.traced_reach, pipeline.remove_noise = reach, denoise
+        crowns.traced_reach, pipeline.filter_noise = reach, denoise
     if "free" not in got:
         raise SystemExit(f"{preset} seed {seed}: the run never reached its branch reach (no branches traced?)")
     rows = got.pop("rows")

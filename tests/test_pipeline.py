@@ -580,15 +580,15 @@ def test_points_the_noise_filter_dropped_are_measured_with_their_tree(branched_t
     xyz = cloud.xyz
     stem_top = np.flatnonzero((np.hypot(xyz[:, 0], xyz[:, 1]) < 0.14) & (xyz[:, 2] > 5.0))
     dropped = stem_top[::3]
-    real = ground.remove_noise
+    real = ground.filter_noise
 
     def filter_more(c, *args, **kwargs):
-        _, kept = real(c, *args, **kwargs)
+        _, kept, n_back = real(c, *args, **kwargs)
         kept = kept.copy()
         kept[dropped] = False
-        return c.subset(kept), kept
+        return c.subset(kept), kept, n_back
 
-    monkeypatch.setattr(pipeline, "remove_noise", filter_more)
+    monkeypatch.setattr(pipeline, "filter_noise", filter_more)
     res = vdt.measure_plot(cloud, progress=False, method="limit")
     lab = res.labels
     assert (lab["tree_id"][dropped] == 1).all()

@@ -3,7 +3,8 @@ and heights above ground.
 
 1. :func:`remove_noise` drops isolated points (statistical outlier removal);
    :func:`dropped_ground` gives back those of them that are ground scanned
-   sparsely, which the filter cannot tell from noise.
+   sparsely, which the filter cannot tell from noise; :func:`filter_noise`
+   does both.
 2. :func:`classify_ground` marks ground points with the progressive
    morphological filter (PMF) of Zhang et al. (2003), the filter the seed
    paper used; :func:`dtm` rasterises the ground into a terrain model and
@@ -40,6 +41,7 @@ __all__ = [
     "classify_ground",
     "dropped_ground",
     "dtm",
+    "filter_noise",
     "ground_stage",
     "normalise_heights",
     "pmf_windows",
@@ -186,6 +188,38 @@ def remove_noise(cloud: PointCloud, *, k: int = 8, std_ratio: float = 3.0) -> tu
         ValueError: empty cloud, non-finite coordinates, fewer than ``k + 1``
             points, or ``k < 1`` / ``std_ratio <= 0``.
     """
+    mask = _noise_mask(cloud, k, std_ratio)
+    return cloud.subset(mask), mask
+
+
+def filter_noise(
+    cloud: PointCloud,
+    *,
+    k: int = 8,
+    std_ratio: float = 3.0,
+    use_existing: bool | Literal["auto"] = "auto",
+    **pmf: Any,
+) -> tuple[PointCloud, BoolArray, int]:
+    """The noise filter as :func:`ground_stage` and :func:`vdt.measure_plot`
+    run it: :func:`remove_noise`, with the dropped points that lie on the
+    ground given back (:func:`dropped_ground`; ``use_existing`` and ``pmf``
+    as there).
+
+    Returns:
+        ``(kept, mask, n_ground_back)``: the cloud of kept points, the
+        boolean mask of them over the input, and how many of them are
+        ground the filter alone would have dropped.
+
+    Raises:
+        ValueError: as :func:`remove_noise` and :func:`dropped_ground` do.
+    """
+    mask = _noise_mask(cloud, k, std_ratio)
+    back = dropped_ground(cloud, mask, use_existing=use_existing, **pmf)
+    mask |= back
+    return cloud.subset(mask), mask, int(back.sum())
+
+
+def _noise_mask(cloud: PointCloud, k: int, std_ratio: float) -> BoolArray:
     xyz = _xyz(cloud, "remove_noise")
     k = int(k)
     if k < 1:
@@ -198,8 +232,8 @@ def remove_noise(cloud: PointCloud, *, k: int = 8, std_ratio: float = 3.0) -> tu
     # 6.5 M-point plot in 8 s against 14 s on 2 cores
     mean_d = _core.mean_neighbour_distances(np.ascontiguousarray(xyz, dtype=np.float64), k=k)
     limit = mean_d.mean() + std_ratio * mean_d.std()
-    mask = mean_d <= limit
-    return cloud.subset(mask), mask
+    mask: BoolArray = mean_d <= limit
+    return mask
 
 
 # --------------------------------------------------------------------------
@@ -725,10 +759,10 @@ def ground_stage(
         use_existing: ``"auto"`` (default): keep the file's ground (LAS class
             2) if at least 1 % of the points carry it, else run the PMF;
             ``True``: always keep it; ``False``: always run the PMF.
-        denoise: Run :func:`remove_noise` first (``k``, ``std_ratio``); the PMF's
-            minimum surface is pulled down by any point below the ground.
-            The dropped points that lie on the ground, scanned sparsely,
-            are given back (:func:`dropped_ground`).
+        denoise: Run the noise filter first (:func:`filter_noise`, ``k``,
+            ``std_ratio``); the PMF's minimum surface is pulled down by any
+            point below the ground. The dropped points that lie on the
+            ground, scanned sparsely, are given back.
         cell, max_window, slope, initial_distance, max_distance, growth:
             :func:`classify_ground` (metres).
         dtm_cell, statistic: :func:`dtm` (metres).
@@ -752,11 +786,8 @@ def ground_stage(
     pmf = dict(cell=cell, max_window=max_window, slope=slope, initial_distance=initial_distance,
                max_distance=max_distance, growth=growth)
     if denoise:
-        _, kept = remove_noise(cloud, k=k, std_ratio=std_ratio)
-        back = dropped_ground(cloud, kept, use_existing=use_existing, **pmf)
-        params["n_ground_back"] = int(back.sum())
-        kept |= back
-        cloud = cloud.subset(kept)
+        cloud, kept, params["n_ground_back"] = filter_noise(cloud, k=k, std_ratio=std_ratio,
+                                                            use_existing=use_existing, **pmf)
         existing = None if existing is None else existing[kept]
     timings["noise"] = time.perf_counter() - t
 

@@ -41,7 +41,7 @@ from scipy.spatial import cKDTree
 
 from . import branches, crowns, slicing
 from .export import atomic_path, write_csv
-from .ground import dropped_ground, ground_stage, remove_noise
+from .ground import filter_noise, ground_stage
 from .pointcloud import PointCloud, positive_lengths
 from .metrics import branch_metrics, crown_metrics, plot_summary, stem_tilt
 from .segmentation import Stem, claim_round, detect_stems, segment_trees
@@ -523,12 +523,8 @@ def measure_plot(
 
     # noise removal first and on its own, so that the full cloud can be let
     # go before the ground stage's own copies are made: a plot is hundreds of MB
-    denoised, kept_mask = remove_noise(local)
-    on_ground = dropped_ground(local, kept_mask, use_existing=use_existing_ground)
-    if on_ground.any():  # ground scanned sparsely, which the filter took for noise
-        del denoised
-        kept_mask |= on_ground
-        denoised = local.subset(kept_mask)
+    # (the ground the filter takes for noise where it is scanned sparsely given back)
+    denoised, kept_mask, n_ground_back = filter_noise(local, use_existing=use_existing_ground)
     kept_idx = np.flatnonzero(kept_mask)
     dropped_idx = np.flatnonzero(~kept_mask)
     dropped_xyz = local.xyz[dropped_idx]
@@ -537,7 +533,7 @@ def measure_plot(
     del denoised
     xyz, height = g.cloud.xyz, g.height
     params["ground"] = {**g.params, "denoise": True, "noise_filter": {"k": 8, "std_ratio": 3.0},
-                        "n_ground_back": int(on_ground.sum())}
+                        "n_ground_back": n_ground_back}
     t = stage("ground", t)
 
     # wood and leaf before the trees: the segmentation's paths keep to wood
