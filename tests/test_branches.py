@@ -522,6 +522,37 @@ def test_follow_on_reaches_a_branch_end_beyond_the_trees_points_and_stops_there(
     assert branches.follow_on(plot_points, nothing) == []
 
 
+def test_a_branch_the_trees_points_cut_short_is_followed_on_through_the_plots():
+    """A 2.5 m branch of which the tree holds only the first 0.6 m (the
+    segmentation gave the rest to a neighbour): within the tree's points
+    its track dies within three slices and it is no branch; followed on
+    through the plot's points it is one, as long as the whole branch."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(4)
+    pts, label = _stem_with_branches(rng, [(4.0, 30.0, 60.0, 2.5)], n_branch=12000)
+    d = np.array([np.sin(np.radians(60)) * np.cos(np.radians(30)), np.sin(np.radians(60)) * np.sin(np.radians(30)),
+                  np.cos(np.radians(60))])
+    along = (pts - [0.0, 0.0, 4.0]) @ d
+    tree = (label == 0) | (along <= 0.6)
+    centres = np.c_[np.zeros(15), np.zeros(15), np.arange(0.5, 8.0, 0.5)]
+    radii = np.full(15, 0.15)
+    assert branches.trace_branches(pts[tree], np.ones(tree.sum(), bool), centres, radii, z_min=2.0) == []
+    (b,) = branches.trace_branches(pts[tree], np.ones(tree.sum(), bool), centres, radii, z_min=2.0,
+                                   through=cKDTree(pts))
+    assert b.length == pytest.approx(2.5, rel=0.05)
+    assert b.included_angle == pytest.approx(60.0, abs=5.0)
+    assert b.origin[2] == pytest.approx(4.0, abs=0.1)
+    # its slices are its pieces among the tree's points, the branch's own
+    assert 1 <= len(b.slices) < 3
+    own = np.flatnonzero(tree)[np.concatenate([sl.index[piece] for sl, piece in b.slices])]
+    assert np.all(label[own] == 1)
+    # a branch the tree holds whole reads as it did: the plot's points change nothing
+    (whole,) = branches.trace_branches(pts, np.ones(len(pts), bool), centres, radii, z_min=2.0)
+    (again,) = branches.trace_branches(pts, np.ones(len(pts), bool), centres, radii, z_min=2.0, through=cKDTree(pts))
+    assert again.length == whole.length and len(again.slices) == len(whole.slices)
+
+
 def test_passing_traces_are_told_by_where_they_start():
     """A's branch, 3 m long, passes B's stem 2 m out: B's trace of it starts
     on A's and runs along it. A crossing branch of B that starts elsewhere

@@ -866,6 +866,7 @@ def trace_branches(
     thickness: float = 0.05,
     kd: Any = None,
     seed: int = 0,
+    through: Any = None,
 ) -> list[TracedBranch]:
     """Finds the first-order branches of one tree and follows each outwards.
 
@@ -896,6 +897,14 @@ def trace_branches(
         thickness: Their thickness (m).
         kd: A :class:`scipy.spatial.cKDTree` of ``xyz``, if there is one already.
         seed: Seed of :func:`branch_seeds`' line search.
+        through: A :class:`scipy.spatial.cKDTree` of more points in the
+            same coordinates, typically the whole plot's: a track that dies
+            within three slices is followed on through them
+            (:func:`follow_on`), and kept if it reaches three there, since
+            the tree's points stopped short of its branch (where crowns
+            interlock, the segmentation gives a branch's far part to the
+            neighbour its path passes). Its ``slices`` are its pieces
+            among ``xyz`` only; its length runs to where it was followed.
 
     Returns:
         One :class:`TracedBranch` per branch, lowest seed first.
@@ -946,12 +955,15 @@ def trace_branches(
         found = _on_its_rings(kd, found, thickness, centres, radii)
         tracked, th = _track_branch(kd, found, step, thickness,
                                     float(np.interp(found.origin[2], centres[:, 2], radii)))
-        if len(tracked) < 3:
+        # a track cut short where the tree's points stop goes on through the plot's
+        further = _on_from(through, tracked, step, thickness) if through is not None and len(tracked) < 3 else []
+        if len(tracked) + len(further) < 3:
             continue
         axis = axis_points(tracked)
-        if _traced_again(axis, found, earlier):
+        reach = np.vstack([axis, axis_points(further)]) if further else axis
+        if _traced_again(reach, found, earlier):
             continue
-        earlier.append((_axis_tree(axis), found))
+        earlier.append((_axis_tree(reach), found))
         # the included angle: between the stem's direction where the branch
         # leaves and the branch's direction there, from its points at the base
         # (the chord to pieces further out bends, with the branch and the
@@ -962,8 +974,8 @@ def trace_branches(
         # and it left the stem where that line meets the stem's axis: the
         # slices' arc lengths run from the seed's origin, the length from this
         origin, s0 = _back_to_stem(found.centre, leaving, centres)
-        ahead = thin_end(kd, axis)
-        length = float(tracked[-1][0].s - found.s0 + s0 + max(ahead, 0.5 * th))
+        ahead = thin_end(through if further else kd, reach)
+        length = float((further or tracked)[-1][0].s - found.s0 + s0 + max(ahead, 0.5 * th))
         out.append(TracedBranch(found, leaving, origin, tracked, th, axis, angle, length))
     return out
 
@@ -997,9 +1009,16 @@ def follow_on(xyz: npt.ArrayLike, branch: TracedBranch, *, step: float = 0.25,
         >>> round(float(follow_on(rod, b)[-1][0].s), 2)  # on to its end at 2 m
         2.0
     """
-    if not branch.slices:
+    return _on_from(xyz, branch.slices, step, thickness)
+
+
+def _on_from(xyz: Any, slices: list[tuple[Slice, npt.NDArray[np.intp]]], step: float,
+             thickness: float) -> list[tuple[Slice, npt.NDArray[np.intp]]]:
+    """A track ``slices`` followed on from its last piece through ``xyz``
+    (points or a KD-tree of them), as :func:`follow_on` does."""
+    if not slices:
         return []
-    sl, piece = branch.slices[-1]
+    sl, piece = slices[-1]
     centre, radius = centre_radius(sl.xy[piece])
     radius = max(radius, 0.005)
     return track(xyz, sl.point(centre), sl.tangent, radius, step=step, thickness=thickness, s0=sl.s,

@@ -57,7 +57,7 @@ def upper_stem_options(max_thickness: float) -> dict[str, float]:
 
 def traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.intp], branch_step: float,
                  stem_step: float, thickness: float, max_thickness: float, seed: int = 0,
-                 tops: tuple[cKDTree, npt.NDArray[np.intp]] | None = None,
+                 tops: tuple[cKDTree, npt.NDArray[np.intp]] | None = None, kd: cKDTree | None = None,
                  ) -> tuple[dict[int, npt.NDArray[np.intp]], dict[int, npt.NDArray[np.intp]]]:
     """The points each tree's traced branches and stem reach (``first``: a
     :func:`vdt.pipeline._slice_trees` with branch tracing), as seeds of a second
@@ -84,9 +84,12 @@ def traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.i
     (:func:`vdt.branches.passing_traces`), along their followed part
     (:func:`branch_twigs`). They are no seeds: their paths
     would open on past them, into a neighbour's top (see
-    ``benches/RESULTS.md``, "Twigs claim the leaves round them")."""
+    ``benches/RESULTS.md``, "Twigs claim the leaves round them").
+
+    ``kd``: a KD-tree of ``xyz[free]``, if there is one already."""
     _, _, jobs_meta, _, branch_rows = first
-    kd = cKDTree(xyz[free])
+    if kd is None:
+        kd = cKDTree(xyz[free])
     pieces, axes, radii, passing = followed_branches(first, kd, free, branch_step, thickness)
     nodes = stem_nodes(jobs_meta)
     known: dict[int, list[npt.NDArray[np.intp]]] = {}

@@ -564,13 +564,16 @@ def measure_plot(
         # points so reached are the tree's in a second segmentation
         t_reach = time.perf_counter()
         try:
-            first = _slice_trees(stems, tree_of, xyz, height, wood & (tree_of > 0), offset, slice_options,
-                                 show, "branches", with_crowns=False)
             free = np.flatnonzero(~g.ground)
+            free_kd = cKDTree(xyz[free])
+            # a branch track the first segmentation cuts short goes on through
+            # the plot's points, so that its far part seeds its tree too
+            first = _slice_trees(stems, tree_of, xyz, height, wood & (tree_of > 0), offset,
+                                 {**slice_options, "through": free_kd}, show, "branches", with_crowns=False)
             # one tree of the points stem tops are followed through, for both rounds
             tops = crowns.top_points(xyz, free, dropped_xyz)
             reach, twigs = crowns.traced_reach(first, xyz, free, branch_step, step, thickness, max_thickness, seed,
-                                               tops=tops)
+                                               tops=tops, kd=free_kd)
             # the segmentation knows the trees by their stems' detected ids,
             # which a stump left out before them no longer matches
             known = {detected[tree_id - 1]: rows for tree_id, rows in reach.items()}
@@ -606,7 +609,7 @@ def measure_plot(
             seg, (stems, tree_of, short, _), crown_of = again, kept, new_id[claimed]
             params["branch_reach"] = {"n_known": seg.params["n_known"], "n_trees": len(known),
                                       "n_twig_points": int(sum(map(len, twigs.values()))), "n_claimed": n_claimed}
-            del first, reach, twigs, known, again, claimed, kept, stems_again, again_of, tops, free
+            del first, reach, twigs, known, again, claimed, kept, stems_again, again_of, tops, free, free_kd
         except Exception as e:  # the crowns stay as the first segmentation gave them; the run goes on
             params["branch_reach"] = {"error": f"crowns not mended by the traced branches: {type(e).__name__}: {e}"}
         timings["branch_reach"] = round(time.perf_counter() - t_reach, 3)
@@ -724,7 +727,7 @@ def _slice_trees(stems: list[Stem], tree_of: npt.NDArray[np.int32], xyz: FloatAr
             _slice_tree(stem, idx, xyz, height, wood, offset, options["band_mid"], options["step"],
                         options["thickness"], options["max_thickness"], options["dbh_height"],
                         row, jobs_xy, jobs_meta, slice_members, options["branch_step"], branch_rows,
-                        seed=options["seed"])
+                        seed=options["seed"], through=options.get("through"))
         except _TreeFailure as e:
             row["status"], row["reason"] = "failed", str(e)
         except Exception as e:  # one bad tree must not cost the plot: record it, go on
@@ -877,8 +880,9 @@ def _tree_row(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: Fl
 
 def _trace_branches(p: FloatArray, kd: cKDTree, wood: npt.NDArray[np.intp], stem_nodes: list[tuple[FloatArray, float]],
                     z_min: float, step: float, thickness: float, add: Any, branch_rows: list[dict[str, Any]],
-                    tree_id: int, base_z: float, seed: int) -> None:
-    """The tree's first-order branches (:func:`vdt.branches.trace_branches`),
+                    tree_id: int, base_z: float, seed: int, through: cKDTree | None = None) -> None:
+    """The tree's first-order branches (:func:`vdt.branches.trace_branches`,
+    short tracks followed on ``through`` the plot's points if given),
     their slices queued for the tape (``add``) and their rows for the
     branch table (``branch_rows``)."""
     centres = np.array([c for c, _ in stem_nodes])
@@ -886,7 +890,8 @@ def _trace_branches(p: FloatArray, kd: cKDTree, wood: npt.NDArray[np.intp], stem
     everything = np.arange(len(p))
     # seeds from a little under the crown base: the lowest branches leave there
     for bid, b in enumerate(branches.trace_branches(p, wood, centres, radii, z_min=z_min - 0.3, step=step,
-                                                   thickness=thickness, kd=kd, seed=seed), start=1):
+                                                   thickness=thickness, kd=kd, seed=seed, through=through),
+                         start=1):
         for tsl, piece in b.slices:
             add(tsl, everything, piece, float(tsl.centre[2] - base_z), b.thickness, branch_id=bid)
         branch_rows.append({"tree_id": tree_id, "branch_id": bid, "origin": b.origin, "direction": b.direction,
@@ -898,9 +903,11 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
                 wood: npt.NDArray[np.bool_], offset: FloatArray, band_mid: float, step: float, thickness: float, max_thickness: float,
                 dbh_height: float, row: dict[str, Any], jobs_xy: list[FloatArray], jobs_meta: list[dict[str, Any]],
                 members: list[npt.NDArray[np.intp]], branch_step: float | None = None,
-                branch_rows: list[dict[str, Any]] | None = None, seed: int = 0) -> None:
+                branch_rows: list[dict[str, Any]] | None = None, seed: int = 0,
+                through: cKDTree | None = None) -> None:
     """Axis, slices and components of one tree; appends its slice components
     to the batch (all of a tree's or none, so a failure leaves no half tree).
+    ``through``: the plot's points its short branch tracks go on through.
 
     Below the crown base the stem axis is a smooth fit (:func:`vdt.slicing.stem_axis`);
     above it branches pull such a fit about, so the stem is followed slice
@@ -1038,7 +1045,7 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
         n_stem = len(new_xy)
         try:
             _trace_branches(p, cKDTree(p) if tree_kd is None else tree_kd, wi, stem_nodes, axis.base_z + cb, branch_step,
-                            thickness, add, new_branches, stem.tree_id, axis.base_z, seed)
+                            thickness, add, new_branches, stem.tree_id, axis.base_z, seed, through)
         except Exception as e:  # the stem is measured without its branches, and says why
             del new_xy[n_stem:], new_meta[n_stem:], new_members[n_stem:]
             new_branches.clear()
