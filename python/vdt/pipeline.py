@@ -422,13 +422,14 @@ def measure_plot(
             :func:`vdt.slicing.track`); default None, stems only. Over
             90 simulated rubber trees per age, 93 and 83 % of branches
             are found at 5 and 10 years, their angles within 5 degrees
-            for 94 and 90 % and their lengths within 20 % for 77 and
-            80 %; at 20 years, where a quarter of the branches are stubs
-            under 0.8 m, 56 % (``benches/RESULTS.md``). The branches also
+            for 95 and 91 % and their lengths within 20 % for 80 and
+            79 %; at 20 years, where a quarter of the branches are stubs
+            under 0.8 m, 58 % (``benches/RESULTS.md``). The branches also
             mend the segmentation where crowns interlock: each is followed on
             through the plot's points past where its tree's share of them
             stops (:func:`vdt.branches.follow_on`,
-            :func:`vdt.branches.tip_points`), and what it reaches is the
+            :func:`vdt.branches.tip_points`; a track cut within three
+            slices goes on through them too), and what it reaches is the
             tree's in a second segmentation; crown widths within 0.3 m go
             from 53 / 60 / 67 % (N-S) and 70 / 47 / 37 % (E-W) to 73 / 73
             / 80 % and 83 / 70 / 57 % at 5 / 10 / 20 years, heights within
