@@ -126,9 +126,22 @@ def test_sor_distances_are_a_kd_trees_on_any_number_of_threads() -> None:
         _core.mean_neighbour_distances(xyz, k=0)
 
 
-def _resident_mb() -> float:
+_RESIDENT_GROWTH = """
+import numpy as np
+from vdt import _core
+
+def resident_mb():
     with open("/proc/self/status") as f:
         return next(int(line.split()[1]) for line in f if line.startswith("VmRSS:")) / 1024
+
+xyz = np.random.default_rng(5).uniform(0, 25, (2_000_000, 3))
+_core.mean_neighbour_distances(xyz[:1000].copy(), k=8, threads=1)  # the allocator's own start-up
+before = resident_mb()
+for threads in (1, 2):
+    d = _core.mean_neighbour_distances(xyz, k=8, threads=threads)
+    del d
+print(resident_mb() - before)
+"""
 
 
 @pytest.mark.skipif(not __import__("os").path.exists("/proc/self/status"), reason="reads Linux's /proc")
@@ -136,14 +149,15 @@ def test_the_core_gives_a_whole_cloud_calls_memory_back() -> None:
     # the core's allocator keeps freed pages until its next allocation on the
     # same thread; a Python thread makes few, so without handing them back
     # each whole-cloud call left its grid resident (over 100 MB for these 2 M
-    # points, 250 MB for a 5.75 M-point plot's noise filter)
-    xyz = np.random.default_rng(5).uniform(0, 25, (2_000_000, 3))
-    _core.mean_neighbour_distances(xyz[:1000].copy(), k=8, threads=1)  # the allocator's own start-up
-    before = _resident_mb()
-    for threads in (1, 2):
-        d = _core.mean_neighbour_distances(xyz, k=8, threads=threads)
-        del d
-    assert _resident_mb() - before < 40.0
+    # points, 250 MB for a 5.75 M-point plot's noise filter). In a process of
+    # its own: in the test run's, hundreds of megabytes of other tests' heap
+    # move its resident size by as much (76 MB once in CI)
+    import subprocess
+    import sys
+
+    run = subprocess.run([sys.executable, "-c", _RESIDENT_GROWTH], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert float(run.stdout) < 40.0
 
 
 # -- DTM -------------------------------------------------------------------
