@@ -8,7 +8,8 @@ lines through the points in a shell round its bark) and
 :func:`vdt.slicing.track`, reading its base ring, the direction it leaves
 in and where its wood ends (:func:`extent_along`, :func:`tip_spread`).
 Past a tree's own points, :func:`follow_on` and :func:`tip_points` carry
-a traced branch on through the plot's, :func:`twig_lines` finds the
+a traced branch on through the plot's (and ``trace_branches(...,
+through=...)`` a track they cut short), :func:`twig_lines` finds the
 twigs that leave it, and :func:`passing_traces` tells a neighbour's
 branch that merely passes a stem, so that the segmentation can be mended
 where crowns interlock. All lengths are metres.
