@@ -167,6 +167,8 @@ def crown_metrics(
       ground under a crown's top, metres off the stem, stands higher or
       lower than at the foot, by the slope times that offset (10 % and 2 m:
       0.2 m).
+    - ``x_top``, ``y_top``: where that highest point stands (m, the frame
+      of ``xyz``).
     - ``crown_width_ns``: extent of the crown points along y, north-south (m).
     - ``crown_width_ew``: extent along x, east-west (m).
     - ``crown_volume``: volume of the convex hull of the crown points
@@ -215,8 +217,9 @@ def crown_metrics(
             or None (see ``height`` above).
 
     Returns:
-        A dict of floats: ``height``, ``crown_width_ns``, ``crown_width_ew``,
-        ``crown_volume``, (``crown_volume_alpha``), ``n_crown_points``.
+        A dict of floats: ``height``, ``x_top``, ``y_top``, ``crown_width_ns``,
+        ``crown_width_ew``, ``crown_volume``, (``crown_volume_alpha``),
+        ``n_crown_points``.
 
     Raises:
         ValueError: ``xyz`` empty, not ``(n, 3)`` or not finite; ``height``
@@ -255,9 +258,10 @@ def crown_metrics(
     crown = p[h >= cb]
     if base_z is not None:
         base_z = _scalar(base_z, "base_z", func)
-    top = float(h.max()) if base_z is None else float(p[:, 2].max() - base_z)
-    out: dict[str, float] = {"height": top, "crown_width_ns": math.nan,
-                             "crown_width_ew": math.nan, "crown_volume": math.nan}
+    k = int(np.argmax(h if base_z is None else p[:, 2]))
+    top = float(h[k]) if base_z is None else float(p[k, 2] - base_z)
+    out: dict[str, float] = {"height": top, "x_top": float(p[k, 0]), "y_top": float(p[k, 1]),
+                             "crown_width_ns": math.nan, "crown_width_ew": math.nan, "crown_volume": math.nan}
     if alpha is not None:
         out["crown_volume_alpha"] = math.nan
     out["n_crown_points"] = len(crown)

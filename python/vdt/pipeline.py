@@ -744,10 +744,9 @@ def _slice_trees(stems: list[Stem], tree_of: npt.NDArray[np.int32], xyz: FloatAr
             # (and the simulator's truth): not from the ground under the top
             foot = row["z"] - offset[2] if np.isfinite(row["z"]) else None
             cm = crown_metrics(xyz[cidx], height[cidx], cb, alpha=options["crown_alpha"], base_z=foot)
-            top = xyz[cidx[np.argmax(height[cidx] if foot is None else xyz[cidx, 2])], :2] + offset[:2]
             row.update({k: cm[k] for k in ("height", "crown_width_ns", "crown_width_ew", "crown_volume",
                                            "crown_volume_alpha") if k in cm},
-                       x_top=float(top[0]), y_top=float(top[1]))
+                       x_top=float(cm["x_top"] + offset[0]), y_top=float(cm["y_top"] + offset[1]))
         except Exception as e:  # the tree keeps its other measurements
             row["reason"] = _join(row["reason"], f"crown metrics failed: {e}")
         tree_rows.append(row)
