@@ -103,6 +103,34 @@ def test_every_stage_names_a_bad_length_in_the_same_words(call, bad):
         call(bad)
 
 
+@pytest.mark.parametrize("call", [
+    lambda v: vdt.measure_plot(np.zeros((10, 3)), seed=v),
+    lambda v: vdt.measure_slice(XY, seed=v),
+    lambda v: vdt.fit_circle(XY, method="ransac", seed=v),
+    lambda v: vdt.segmentation.detect_stems(np.zeros((10, 3)), np.zeros(10), seed=v),
+    lambda v: branches.branch_seeds(np.zeros((10, 3)), np.zeros((2, 3)), np.ones(2), z_min=0.0, seed=v),
+    lambda v: branches.twig_lines(np.zeros((10, 3)), np.eye(3)[:2], np.ones(2), seed=(v, 1)),
+])
+@pytest.mark.parametrize("bad", [-1, 1.5, 2**64, "7", True])
+def test_every_entry_point_names_a_bad_seed_in_the_same_words(call, bad):
+    # before any work: a bad seed had been taken for a failed fit of every
+    # stem candidate (no trees, the reason only in the rejected table), and
+    # one past 64 bits reached the core as an OverflowError
+    with pytest.raises(ValueError, match=r"^seed must be a whole number from 0 to 2\*\*63 - 1 .*, got "):
+        call(bad)
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"branch_step": 0.0}, "branch_step must be a positive length in metres or None"),
+    ({"branch_step": float("nan")}, "branch_step must be a positive length"),
+    ({"min_tree_height": float("nan")}, "min_tree_height must be a height in metres >= 0"),
+    ({"min_tree_height": -1.0}, "min_tree_height must be a height in metres >= 0"),
+])
+def test_measure_plot_names_a_bad_branch_step_or_tree_height(kw, match):
+    with pytest.raises(ValueError, match=match):
+        vdt.measure_plot(np.zeros((10, 3)), **kw)
+
+
 def test_the_stubs_cover_every_function_of_the_core():
     stubs = (Path(vdt.__file__).parent / "_core.pyi").read_text()
     public = [n for n in dir(_core) if not n.startswith("_") and callable(getattr(_core, n))]

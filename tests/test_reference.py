@@ -262,7 +262,7 @@ def test_unknown_method_lists_the_valid_ones():
         ("lm", {"threshold": 0.01}, TypeError, "its options are: max_iter"),
         ("ransac", {"threshold": 0.0}, ValueError, "threshold must be a positive length"),
         ("ransac", {"threshold": float("nan")}, ValueError, "threshold must be a positive length"),
-        ("ransac", {"seed": -1}, ValueError, "seed must be a non-negative integer"),
+        ("ransac", {"seed": -1}, ValueError, "seed must be a whole number from 0"),
         ("ransac", {"iterations": 0}, ValueError, "iterations must be an integer >= 1"),
         ("hough", {"cell": -0.01}, ValueError, "cell must be a positive length"),
         ("hough", {"r_min": 0.2, "r_max": 0.1}, ValueError, "r_max .* must be larger than r_min"),

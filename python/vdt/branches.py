@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from .pointcloud import as_kdtree, positive_lengths, principal_direction, unit_ray
+from .pointcloud import as_kdtree, check_seed, positive_lengths, principal_direction, unit_ray
 from .slicing import Slice, axis_points, centre_radius, piece_at, plane_frame, track
 
 __all__ = ["BranchSeed", "TracedBranch", "Twig", "extent_along", "tip_spread", "bark_density", "beyond_bark", "branch_seeds",
@@ -460,6 +460,7 @@ def branch_seeds(
         raise ValueError(f"{len(c)} stem centres but {len(r)} radii")
     if line_tolerance is not None:
         positive_lengths(line_tolerance=line_tolerance)
+    seed = check_seed(seed)
     if min_junction < 0:
         raise ValueError(f"min_junction must be 0 (no junction test) or more points, got {min_junction}")
     ok = np.isfinite(c).all(axis=1) & np.isfinite(r)
@@ -935,6 +936,7 @@ def trace_branches(
     if p.ndim != 2 or p.shape[1] != 3:
         raise ValueError(f"xyz must have shape (n, 3), got {p.shape}")
     positive_lengths(step=step, thickness=thickness)
+    seed = check_seed(seed)
     w = np.asarray(wood)
     if w.dtype == bool:
         if w.shape != (len(p),):
@@ -1282,6 +1284,7 @@ def twig_lines(
     if len(r) != len(a):
         raise ValueError(f"{len(a)} axis points but {len(r)} radii")
     positive_lengths(max_gap=max_gap, max_length=max_length)
+    seed = tuple(check_seed(s) for s in seed) if isinstance(seed, tuple) else check_seed(seed)
     if len(a) < 2 or len(p) == 0 or not (np.isfinite(a).all() and np.isfinite(r).all()):
         return []
     rng = np.random.default_rng(seed)

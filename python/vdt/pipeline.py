@@ -42,7 +42,7 @@ from scipy.spatial import cKDTree
 from . import branches, crowns, slicing
 from .export import atomic_path, write_csv
 from .ground import filter_noise, ground_stage
-from .pointcloud import PointCloud, positive_lengths
+from .pointcloud import PointCloud, check_seed, positive_lengths
 from .metrics import branch_metrics, crown_metrics, plot_summary, stem_tilt
 from .segmentation import Stem, claim_round, detect_stems, segment_trees
 from .skeleton import Skeleton, build_skeleton
@@ -484,7 +484,11 @@ def measure_plot(
         raise ValueError(f"float_gap must be a length in metres >= 0 (0: no longer jumps), got {float_gap!r}")
     if jobs is not None and (int(jobs) != jobs or jobs < 1):
         raise ValueError(f"jobs must be a positive number of threads, got {jobs!r}")
-    positive_lengths(allow_none=True, crown_alpha=crown_alpha)
+    positive_lengths(allow_none=True, crown_alpha=crown_alpha, branch_step=branch_step)
+    if not (isinstance(min_tree_height, (int, float, np.number)) and np.isfinite(min_tree_height)
+            and min_tree_height >= 0):
+        raise ValueError(f"min_tree_height must be a height in metres >= 0 (0: keep every stem), got {min_tree_height!r}")
+    seed = check_seed(seed)
     show = sys.stderr.isatty() if progress is None else bool(progress)
     params: dict[str, Any] = dict(step=step, thickness=thickness, max_thickness=max_thickness, dbh_height=dbh_height, band=tuple(band),
                                   min_tree_height=min_tree_height, branch_step=branch_step, crown_alpha=crown_alpha,

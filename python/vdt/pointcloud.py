@@ -196,6 +196,31 @@ def positive_lengths(*, allow_none: bool = False, **values: Any) -> None:
             raise ValueError(f"{name} must be a positive length in metres{' or None' if allow_none else ''}, got {v!r}")
 
 
+#: Largest seed taken: the core draws from a 64-bit seed, and the stages
+#: derive their own seeds from it by small offsets.
+MAX_SEED = 2**63 - 1
+
+
+def check_seed(seed: Any, name: str = "seed") -> int:
+    """``seed`` as an ``int``, or a ``ValueError`` naming it if it is not a
+    whole number from 0 to :data:`MAX_SEED`: every entry point checks its
+    seed the same way, before any work, so that a bad one is not taken for
+    a failure of each tree or slice it reaches.
+
+    Example:
+        >>> check_seed(7)
+        7
+        >>> check_seed(-1)
+        Traceback (most recent call last):
+        ...
+        ValueError: seed must be a whole number from 0 to 2**63 - 1 (the same seed, the same result), got -1
+    """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= MAX_SEED:
+        raise ValueError(f"{name} must be a whole number from 0 to 2**63 - 1 (the same seed, the same result), "
+                         f"got {seed!r}")
+    return int(seed)
+
+
 def unit_ray(start: npt.ArrayLike, direction: npt.ArrayLike) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """``start`` ``(3,)`` and ``direction`` made unit, checked finite and
     non-zero (else a ``ValueError`` saying so)."""

@@ -44,7 +44,7 @@ import numpy.typing as npt
 from scipy.optimize import least_squares
 
 from . import _core
-from .pointcloud import positive_lengths
+from .pointcloud import check_seed, positive_lengths
 from .tape import _as_points
 
 __all__ = [
@@ -231,11 +231,6 @@ def _take_options(method: str, given: dict[str, Any], defaults: dict[str, Any], 
 def _count(name: str, value: Any, minimum: int = 1) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-
-
-def _seed(value: Any) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {value!r}")
 
 
 # --------------------------------------------------------------------------- circle fits (on centred points)
@@ -586,7 +581,7 @@ def fit_circle(xy: npt.ArrayLike, method: str = "lm", **options: Any) -> CircleF
         positive_lengths(allow_none=True, threshold=opts["threshold"])
         _count("iterations", opts["iterations"])
         _count("max_iter", opts["max_iter"])
-        _seed(opts["seed"])
+        check_seed(opts["seed"])
         cx, cy, r, n_in, inl, converged = _ransac(p, opts["threshold"], int(opts["iterations"]), int(opts["seed"]),
                                                   int(opts["max_iter"]))
         used = p[inl]
@@ -803,7 +798,7 @@ def fit_cylinder(xyz: npt.ArrayLike, method: str = "lsq", **options: Any) -> Cyl
         positive_lengths(allow_none=True, threshold=opts["threshold"])
         _count("iterations", opts["iterations"])
         _count("neighbours", opts["neighbours"], minimum=3)
-        _seed(opts["seed"])
+        check_seed(opts["seed"])
         u, c, r, inl, converged = _ransac_cylinder(p, opts["threshold"], int(opts["iterations"]), int(opts["seed"]),
                                                    int(opts["neighbours"]), int(opts["max_iter"]))
         used = p[inl]

@@ -36,7 +36,7 @@ from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
-from .pointcloud import cell_share, points_and_heights, positive_lengths, voxelise
+from .pointcloud import cell_share, check_seed, points_and_heights, positive_lengths, voxelise
 
 __all__ = ["Stem", "StemDetection", "Segmentation", "detect_stems", "segment_trees"]
 
@@ -236,6 +236,7 @@ def detect_stems(
     if not (np.isfinite(lo) and np.isfinite(hi) and 0 <= lo < hi):
         raise ValueError(f"band must be (low, high) heights in metres with 0 <= low < high, got {band}")
     positive_lengths(cell=cell, min_diameter=min_diameter, max_diameter=max_diameter)
+    seed = check_seed(seed)
     if not 0.0 <= min_inliers <= 1.0:
         raise ValueError(f"min_inliers must be a fraction in [0, 1], got {min_inliers}")
     params = dict(band=(lo, hi), cell=cell, min_points=min_points, min_diameter=min_diameter,

@@ -23,6 +23,7 @@ from . import _core
 from . import amelioration
 from .measurement import GapFill, NoiseInfo, SliceMeasurement
 from .noise import MIN_NEIGHBOURS, SurfaceFit, fit_surfaces, renoise
+from .pointcloud import check_seed
 
 __all__ = ["measure_slice", "measure_slices", "default_params"]
 
@@ -70,8 +71,8 @@ def _options(**kw: Any) -> dict[str, Any]:
         # NaN means "derive" in the per-slice arrays the core gets, so it must not come from the user.
         if v is not None and not (isinstance(v, (int, float, np.floating, np.integer)) and np.isfinite(v)):
             raise ValueError(f"{name} must be a positive number of metres, got {v}")
-    if kw.get("seed") is not None and (not isinstance(kw["seed"], (int, np.integer)) or kw["seed"] < 0):
-        raise ValueError(f"seed must be a non-negative integer, got {kw['seed']!r}")
+    if kw.get("seed") is not None:
+        kw["seed"] = check_seed(kw["seed"])
     return kw
 
 
