@@ -201,11 +201,11 @@ def positive_lengths(*, allow_none: bool = False, **values: Any) -> None:
 MAX_SEED = 2**63 - 1
 
 
-def check_seed(seed: Any, name: str = "seed") -> int:
-    """``seed`` as an ``int``, or a ``ValueError`` naming it if it is not a
-    whole number from 0 to :data:`MAX_SEED`: every entry point checks its
-    seed the same way, before any work, so that a bad one is not taken for
-    a failure of each tree or slice it reaches.
+def check_seed(seed: Any) -> int:
+    """``seed`` as an ``int``, or a ``ValueError`` if it is not a whole
+    number from 0 to :data:`MAX_SEED`: every entry point checks its seed
+    the same way, before any work, so that a bad one is not taken for a
+    failure of each tree or slice it reaches.
 
     Example:
         >>> check_seed(7)
@@ -216,8 +216,7 @@ def check_seed(seed: Any, name: str = "seed") -> int:
         ValueError: seed must be a whole number from 0 to 2**63 - 1 (the same seed, the same result), got -1
     """
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= MAX_SEED:
-        raise ValueError(f"{name} must be a whole number from 0 to 2**63 - 1 (the same seed, the same result), "
-                         f"got {seed!r}")
+        raise ValueError(f"seed must be a whole number from 0 to 2**63 - 1 (the same seed, the same result), got {seed!r}")
     return int(seed)
 
 
