@@ -131,6 +131,17 @@ def test_measure_plot_names_a_bad_branch_step_or_tree_height(kw, match):
         vdt.measure_plot(np.zeros((10, 3)), **kw)
 
 
+@pytest.mark.parametrize("kw", [{"thickness": 5.0}, {"dbh_height": 130.0}, {"step": 50.0}, {"max_thickness": 20.0},
+                                {"voxel": 8.0}, {"wood_radius": 10.0}, {"branch_step": 25.0}])
+def test_measure_plot_says_a_length_in_centimetres_is_not_metres(kw):
+    # each is a positive number, and had been measured with: slices 5 m
+    # thick, or a DBH looked for 130 m up (every tree without one)
+    (name, v), = kw.items()
+    with pytest.raises(ValueError, match=rf"^{name} = {v:g} m is more than it can be .* lengths are in metres "
+                                         rf"\({v:g} cm is {v / 100:g}\)"):
+        vdt.measure_plot(np.zeros((10, 3)), **kw)
+
+
 def test_the_stubs_cover_every_function_of_the_core():
     stubs = (Path(vdt.__file__).parent / "_core.pyi").read_text()
     public = [n for n in dir(_core) if not n.startswith("_") and callable(getattr(_core, n))]

@@ -42,7 +42,7 @@ from scipy.spatial import cKDTree
 from . import branches, crowns, slicing
 from .export import atomic_path, write_csv
 from .ground import filter_noise, ground_stage
-from .pointcloud import PointCloud, check_seed, positive_lengths
+from .pointcloud import PointCloud, check_seed, lengths_at_most, positive_lengths
 from .metrics import branch_metrics, crown_metrics, plot_summary, stem_tilt
 from .segmentation import Stem, claim_round, detect_stems, segment_trees
 from .skeleton import Skeleton, build_skeleton
@@ -485,6 +485,10 @@ def measure_plot(
     if jobs is not None and (int(jobs) != jobs or jobs < 1):
         raise ValueError(f"jobs must be a positive number of threads, got {jobs!r}")
     positive_lengths(allow_none=True, crown_alpha=crown_alpha, branch_step=branch_step)
+    # a length in centimetres is a positive number too: caught before it is measured with
+    lengths_at_most(step=(step, 5.0), thickness=(thickness, 1.0), max_thickness=(max_thickness, 2.0),
+                    dbh_height=(dbh_height, 10.0), voxel=(voxel, 1.0), wood_radius=(wood_radius, 2.0),
+                    branch_step=(branch_step, 2.0))
     if not (isinstance(min_tree_height, (int, float, np.number)) and np.isfinite(min_tree_height)
             and min_tree_height >= 0):
         raise ValueError(f"min_tree_height must be a height in metres >= 0 (0: keep every stem), got {min_tree_height!r}")

@@ -196,6 +196,24 @@ def positive_lengths(*, allow_none: bool = False, **values: Any) -> None:
             raise ValueError(f"{name} must be a positive length in metres{' or None' if allow_none else ''}, got {v!r}")
 
 
+def lengths_at_most(**limits: tuple[float | None, float]) -> None:
+    """Raise a ``ValueError`` naming the first of ``limits`` (by keyword,
+    each ``(value, largest)`` in metres, None passing) whose value is more
+    than its largest: a length given in centimetres (a slice 5 thick, not
+    0.05) is a positive number too, and would be measured with, silently.
+
+    Example:
+        >>> lengths_at_most(thickness=(5.0, 1.0))
+        Traceback (most recent call last):
+        ...
+        ValueError: thickness = 5 m is more than it can be (at most 1 m): lengths are in metres (5 cm is 0.05)
+    """
+    for name, (v, largest) in limits.items():
+        if v is not None and v > largest:
+            raise ValueError(f"{name} = {v:g} m is more than it can be (at most {largest:g} m): "
+                             f"lengths are in metres ({v:g} cm is {v / 100:g})")
+
+
 #: Largest seed taken: the core draws from a 64-bit seed, and the stages
 #: derive their own seeds from it by small offsets.
 MAX_SEED = 2**63 - 1
