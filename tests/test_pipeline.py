@@ -223,6 +223,19 @@ def test_short_stems_are_rejected_not_trees():
     assert (res.labels["tree_id"][-len(stump):] == 0).all()
 
 
+def test_a_tree_lower_than_the_dbh_height_says_so():
+    rng = np.random.default_rng(3)
+    xy = rng.uniform(-3, 3, (40000, 2))
+    ground = np.c_[xy, rng.normal(0, 0.005, len(xy))]
+    t, z = rng.uniform(0, 2 * np.pi, 40000), rng.uniform(0.02, 4.0, 40000)
+    pole = np.c_[0.15 * np.cos(t), 0.15 * np.sin(t), z]  # 4 m tall, its DBH asked for at 6 m
+    res = vdt.measure_plot(vdt.PointCloud(np.vstack([ground, pole])), progress=False, method="limit", dbh_height=6.0)
+    row = res.trees.iloc[0]
+    assert row.status == "no_dbh" and np.isnan(row.dbh)
+    assert row.reason == f"the tree is {row.height:.2f} m tall, lower than the DBH height (6 m)"
+    assert row.height == pytest.approx(4.0, abs=0.1)
+
+
 def test_a_squat_tree_is_noted_as_such():
     """A 3 m cylinder of 0.6 m (a stump of a big tree, a rock) is tall enough
     to be a tree, but 5 times its DBH tall: noted, and still measured; the

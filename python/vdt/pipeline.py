@@ -653,7 +653,7 @@ def measure_plot(
                               progress=show)
     sections = _sections_table(jobs_meta, jobs_xy, results, radii, offset)
     branch_table = _branches_table(branch_rows, sections, offset)
-    _finish_trees(tree_rows, sections, jobs_xy)
+    _finish_trees(tree_rows, sections, jobs_xy, dbh_height)
     t = stage("tape", t)
     stages.close()
     timings["total"] = round(t - t_start, 3)
@@ -1131,7 +1131,8 @@ def _branches_table(rows: list[dict[str, Any]], sections: pd.DataFrame, offset: 
     return pd.DataFrame(out, columns=_BRANCH_COLUMNS)
 
 
-def _finish_trees(rows: list[dict[str, Any]], sections: pd.DataFrame, xys: list[FloatArray]) -> None:
+def _finish_trees(rows: list[dict[str, Any]], sections: pd.DataFrame, xys: list[FloatArray],
+                  dbh_height: float) -> None:
     from .reference import fit_circle
 
     by_tree = {tid: g for tid, g in sections.groupby("tree_id")} if len(sections) else {}
@@ -1148,7 +1149,10 @@ def _finish_trees(rows: list[dict[str, Any]], sections: pd.DataFrame, xys: list[
         row["stem_top"] = float(stem["s"].max()) if len(stem) else np.nan
         d = stem[stem["is_dbh"]]
         if not len(d):
-            row["status"], row["reason"] = "no_dbh", _join(row["reason"], "no stem component in the DBH slice")
+            # a tree lower than the DBH height has none: say so, not that its slice was empty
+            why = (f"the tree is {row['height']:.2f} m tall, lower than the DBH height ({dbh_height:g} m)"
+                   if row["height"] < dbh_height else "no stem component in the DBH slice")
+            row["status"], row["reason"] = "no_dbh", _join(row["reason"], why)
             continue
         d = d.iloc[0]
         row["x_dbh"], row["y_dbh"] = d["x"], d["y"]
