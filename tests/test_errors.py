@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import vdt
-from vdt import _core, branches, ground, slicing
+from vdt import _core, branches, ground, slicing, woodleaf
 from vdt.synthetic import circle
 
 XY = circle(0.15).sample(1000)
@@ -140,6 +140,18 @@ def test_measure_plot_says_a_length_in_centimetres_is_not_metres(kw):
     with pytest.raises(ValueError, match=rf"^{name} = {v:g} m is more than it can be .* lengths are in metres "
                                          rf"\({v:g} cm is {v / 100:g}\)"):
         vdt.measure_plot(np.zeros((10, 3)), **kw)
+
+
+@pytest.mark.parametrize("call, name", [
+    (lambda v: vdt.measure_plot(np.zeros((10, 3)), jobs=v), "jobs"),
+    (lambda v: vdt.measure_slices([XY], threads=v), "threads"),
+    (lambda v: woodleaf.separate_wood(np.zeros((10, 3)), threads=v), "threads"),
+])
+@pytest.mark.parametrize("bad", [0, -1, 1.5, True, "2"])
+def test_every_parallel_entry_point_names_a_bad_thread_count_in_the_same_words(call, name, bad):
+    # True and 1.5 had been taken as 1 thread by some and refused by others
+    with pytest.raises(ValueError, match=rf"^{name} must be a whole number of threads >= 1, or None \(all cores\), got "):
+        call(bad)
 
 
 def test_the_stubs_cover_every_function_of_the_core():

@@ -42,7 +42,7 @@ from scipy.spatial import cKDTree
 from . import branches, crowns, slicing
 from .export import atomic_path, write_csv
 from .ground import filter_noise, ground_stage
-from .pointcloud import PointCloud, check_seed, lengths_at_most, positive_lengths
+from .pointcloud import PointCloud, check_seed, check_threads, lengths_at_most, positive_lengths
 from .metrics import branch_metrics, crown_metrics, plot_summary, stem_tilt
 from .segmentation import Stem, claim_round, detect_stems, segment_trees
 from .skeleton import Skeleton, build_skeleton
@@ -482,8 +482,7 @@ def measure_plot(
                      wood_radius=wood_radius)
     if not (isinstance(float_gap, (int, float, np.number)) and np.isfinite(float_gap) and float_gap >= 0):
         raise ValueError(f"float_gap must be a length in metres >= 0 (0: no longer jumps), got {float_gap!r}")
-    if jobs is not None and (int(jobs) != jobs or jobs < 1):
-        raise ValueError(f"jobs must be a positive number of threads, got {jobs!r}")
+    check_threads(jobs, "jobs")
     positive_lengths(allow_none=True, crown_alpha=crown_alpha, branch_step=branch_step)
     # a length in centimetres is a positive number too: caught before it is measured with
     lengths_at_most(step=(step, 5.0), thickness=(thickness, 1.0), max_thickness=(max_thickness, 2.0),

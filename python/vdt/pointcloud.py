@@ -214,6 +214,27 @@ def lengths_at_most(**limits: tuple[float | None, float]) -> None:
                              f"lengths are in metres ({v:g} cm is {v / 100:g})")
 
 
+def check_threads(threads: Any, name: str = "threads") -> int:
+    """``threads`` as the core takes it (0 for None: all cores), or a
+    ``ValueError`` naming it (``name``) if it is not None or a whole number
+    of at least 1: every entry point that runs in parallel checks it the
+    same way.
+
+    Example:
+        >>> check_threads(None), check_threads(2)
+        (0, 2)
+        >>> check_threads(0, "jobs")
+        Traceback (most recent call last):
+        ...
+        ValueError: jobs must be a whole number of threads >= 1, or None (all cores), got 0
+    """
+    if threads is None:
+        return 0
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
+        raise ValueError(f"{name} must be a whole number of threads >= 1, or None (all cores), got {threads!r}")
+    return int(threads)
+
+
 #: Largest seed taken: the core draws from a 64-bit seed, and the stages
 #: derive their own seeds from it by small offsets.
 MAX_SEED = 2**63 - 1

@@ -23,7 +23,7 @@ from . import _core
 from . import amelioration
 from .measurement import GapFill, NoiseInfo, SliceMeasurement
 from .noise import MIN_NEIGHBOURS, SurfaceFit, fit_surfaces, renoise
-from .pointcloud import check_seed
+from .pointcloud import check_seed, check_threads
 
 __all__ = ["measure_slice", "measure_slices", "default_params"]
 
@@ -357,10 +357,7 @@ def measure_slices(
         raise TypeError(
             "slices must be a sequence of (n, 2) arrays; for a single slice use vdt.measure_slice(xy)"
         )
-    if threads is None:
-        threads = 0
-    elif not isinstance(threads, (int, np.integer)) or threads < 1:
-        raise ValueError(f"threads must be a positive integer or None (all cores), got {threads!r}")
+    threads = check_threads(threads)
 
     pts: list[npt.NDArray[np.float64] | None] = []
     bad: dict[int, BaseException] = {}

@@ -50,7 +50,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _core
-from .pointcloud import PointCloud, cell_share, voxelise
+from .pointcloud import PointCloud, cell_share, check_threads, voxelise
 
 __all__ = ["WoodLeaf", "separate_wood", "geometric_features", "WEIGHTS", "FEATURES"]
 
@@ -123,7 +123,7 @@ class WoodLeaf:
         if self.support is None:
             raise ValueError("this WoodLeaf keeps no support points: make it with separate_wood()")
         return _labels(self.score, self.inverse, self.support, threshold, self.params["radius"],
-                       self.params["smoothing"], 0 if threads is None else int(threads))
+                       self.params["smoothing"], check_threads(threads))
 
     @property
     def features(self) -> dict[str, npt.NDArray[np.float64]]:
@@ -269,9 +269,7 @@ def separate_wood(
         raise ValueError(f"k must be an integer of at least 3, got {k}")
     if smoothing < 0:
         raise ValueError(f"smoothing must be >= 0 rounds, got {smoothing}")
-    if threads is not None and (int(threads) != threads or threads < 1):
-        raise ValueError(f"threads must be a positive number, got {threads!r}")
-    nthreads = 0 if threads is None else int(threads)
+    nthreads = check_threads(threads)
     xyz = _as_xyz(cloud_or_xyz)
     extra = _intensity_term(intensity, cloud_or_xyz, len(xyz))
     if not (np.isfinite(radius) and radius > 0):

@@ -21,7 +21,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .. import _core
-from ..pointcloud import PointCloud
+from ..pointcloud import PointCloud, check_threads
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
@@ -166,7 +166,7 @@ def scan(
         beam_divergence=beam_divergence,
         mixed_pixels=mixed_pixels,
         seed=seed,
-        threads=0 if threads is None else int(threads),
+        threads=check_threads(threads),
     )
     rng = np.random.default_rng([seed, 0x5CA7])
     clouds = []
