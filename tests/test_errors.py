@@ -7,7 +7,7 @@ import pytest
 
 import vdt
 from vdt import _core, branches, ground, slicing, woodleaf
-from vdt.synthetic import circle
+from vdt.synthetic import circle, plot
 
 XY = circle(0.15).sample(1000)
 
@@ -110,6 +110,7 @@ def test_every_stage_names_a_bad_length_in_the_same_words(call, bad):
     lambda v: vdt.segmentation.detect_stems(np.zeros((10, 3)), np.zeros(10), seed=v),
     lambda v: branches.branch_seeds(np.zeros((10, 3)), np.zeros((2, 3)), np.ones(2), z_min=0.0, seed=v),
     lambda v: branches.twig_lines(np.zeros((10, 3)), np.eye(3)[:2], np.ones(2), seed=(v, 1)),
+    lambda v: plot("rubber-5y", seed=0, n_trees=1, leaf_density=0.0).scan(seed=v, resolution=0.05),
 ])
 @pytest.mark.parametrize("bad", [-1, 1.5, 2**64, "7", True])
 def test_every_entry_point_names_a_bad_seed_in_the_same_words(call, bad):

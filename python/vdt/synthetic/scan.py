@@ -21,7 +21,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .. import _core
-from ..pointcloud import PointCloud, check_threads
+from ..pointcloud import PointCloud, check_seed, check_threads
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
@@ -165,7 +165,7 @@ def scan(
         beam_exit_diameter=beam_exit_diameter,
         beam_divergence=beam_divergence,
         mixed_pixels=mixed_pixels,
-        seed=seed,
+        seed=check_seed(seed),
         threads=check_threads(threads),
     )
     rng = np.random.default_rng([seed, 0x5CA7])
