@@ -42,7 +42,7 @@ from scipy.spatial import cKDTree
 from . import branches, crowns, slicing
 from .export import atomic_path, write_csv
 from .ground import filter_noise, ground_stage
-from .pointcloud import PointCloud, check_seed, check_threads, lengths_at_most, positive_lengths
+from .pointcloud import PointCloud, check_seed, check_threads, length_or_zero, lengths_at_most, positive_lengths
 from .metrics import branch_metrics, crown_metrics, plot_summary, stem_tilt
 from .segmentation import Stem, claim_round, detect_stems, segment_trees
 from .skeleton import Skeleton, build_skeleton
@@ -480,17 +480,14 @@ def measure_plot(
 
     positive_lengths(step=step, thickness=thickness, max_thickness=max_thickness, dbh_height=dbh_height, voxel=voxel,
                      wood_radius=wood_radius)
-    if not (isinstance(float_gap, (int, float, np.number)) and np.isfinite(float_gap) and float_gap >= 0):
-        raise ValueError(f"float_gap must be a length in metres >= 0 (0: no longer jumps), got {float_gap!r}")
+    length_or_zero("float_gap", float_gap, "no longer jumps")
     check_threads(jobs, "jobs")
     positive_lengths(allow_none=True, crown_alpha=crown_alpha, branch_step=branch_step)
     # a length in centimetres is a positive number too: caught before it is measured with
     lengths_at_most(step=(step, 5.0), thickness=(thickness, 1.0), max_thickness=(max_thickness, 2.0),
                     dbh_height=(dbh_height, 10.0), voxel=(voxel, 1.0), wood_radius=(wood_radius, 2.0),
                     branch_step=(branch_step, 2.0))
-    if not (isinstance(min_tree_height, (int, float, np.number)) and np.isfinite(min_tree_height)
-            and min_tree_height >= 0):
-        raise ValueError(f"min_tree_height must be a height in metres >= 0 (0: keep every stem), got {min_tree_height!r}")
+    length_or_zero("min_tree_height", min_tree_height, "keep every stem", kind="height")
     seed = check_seed(seed)
     show = sys.stderr.isatty() if progress is None else bool(progress)
     params: dict[str, Any] = dict(step=step, thickness=thickness, max_thickness=max_thickness, dbh_height=dbh_height, band=tuple(band),

@@ -196,6 +196,22 @@ def positive_lengths(*, allow_none: bool = False, **values: Any) -> None:
             raise ValueError(f"{name} must be a positive length in metres{' or None' if allow_none else ''}, got {v!r}")
 
 
+def length_or_zero(name: str, value: Any, zero: str, kind: str = "length") -> None:
+    """Raise a ``ValueError`` naming ``name`` if ``value`` is not a finite
+    number of metres >= 0, saying what 0 means (``zero``): the lengths
+    where 0 turns something off, checked alike.
+
+    Example:
+        >>> length_or_zero("float_gap", -1.0, "no longer jumps")
+        Traceback (most recent call last):
+        ...
+        ValueError: float_gap must be a length in metres >= 0 (0: no longer jumps), got -1.0
+    """
+    number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if not (number and np.isfinite(value) and value >= 0):
+        raise ValueError(f"{name} must be a {kind} in metres >= 0 (0: {zero}), got {value!r}")
+
+
 def lengths_at_most(**limits: tuple[float | None, float]) -> None:
     """Raise a ``ValueError`` naming the first of ``limits`` (by keyword,
     each ``(value, largest)`` in metres, None passing) whose value is more

@@ -36,7 +36,7 @@ from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
-from .pointcloud import cell_share, check_seed, points_and_heights, positive_lengths, voxelise
+from .pointcloud import cell_share, check_seed, length_or_zero, points_and_heights, positive_lengths, voxelise
 
 __all__ = ["Stem", "StemDetection", "Segmentation", "detect_stems", "segment_trees"]
 
@@ -402,8 +402,7 @@ def segment_trees(
     """
     p, h = points_and_heights(xyz, height)
     positive_lengths(voxel=voxel, max_gap=max_gap)
-    if not (np.isfinite(float_gap) and float_gap >= 0):
-        raise ValueError(f"float_gap must be a length in metres >= 0 (0: no longer jumps), got {float_gap}")
+    length_or_zero("float_gap", float_gap, "no longer jumps")
     if not (np.isfinite(leaf_cost) and leaf_cost >= 1.0):
         raise ValueError(f"leaf_cost must be a factor of at least 1, got {leaf_cost}")
     is_wood = None
