@@ -231,6 +231,8 @@ def row(label: str, raw: dict[str, list[float]]) -> str:
 
 
 def main() -> None:
+    from vdt.synthetic import plot
+
     args = sys.argv[1:]
     n_seeds = n_draws = 1
     if "--seeds" in args:  # e.g. ``--seeds 3``: each age at its seed and at seeds 3, 4, ...
@@ -248,8 +250,10 @@ def main() -> None:
         seeds = [seed] + list(range(3, 3 + n_seeds - 1))
         runs = []
         for sd in seeds:
+            scene = plot(preset, seed=sd)
+            scanned = scene, scene.scan(seed=sd)  # scanned once, measured n_draws times
             for draw in range(n_draws):
-                runs.append(evaluate(preset, sd, draw))
+                runs.append(evaluate(preset, sd, draw, scanned))
                 rows.append(row(f"{preset} seed {sd}" + (f" draw {draw}" if n_draws > 1 else ""), runs[-1]))
                 print(rows[-1], flush=True)
         if len(runs) > 1:
