@@ -78,6 +78,30 @@ def test_single_view_points_only_and_line_fallback(tmp_path):
     check_png(render_plot(tmp_path / "c.png", xyz + far, ids, moved, figsize=(6, 5), dpi=50), (300, 250))
 
 
+def test_panels_frame_the_trees_not_the_far_ground(tmp_path):
+    # a scan's ground reaches far past its trees: framed on the trees, the
+    # stem's points cover several times the pixels they cover framed on all
+    xyz, ids, skeletons = scene()
+    rng = np.random.default_rng(1)
+    far = np.c_[rng.uniform(-20, 20, (3000, 2)), rng.normal(0, 0.02, 3000)]
+    xyz, ids = np.concatenate([xyz, far]), np.r_[ids, np.zeros(3000, int)]
+    from vdt.rendering import _tree_colours
+
+    blue = _tree_colours()[0][:3]
+
+    def stem_pixels(frame):
+        out = render_plot(tmp_path / f"{frame}.png", xyz, ids, skeletons, frame=frame, figsize=(8, 4), dpi=60,
+                          views=[(20, -60)])
+        left = check_png(out, (480, 240))[:, :240]
+        return int((np.abs(left - blue).max(axis=-1) < 0.08).sum())
+
+    trees, everything = stem_pixels("trees"), stem_pixels("all")
+    assert trees > 2 * everything > 0
+    # no trees and no skeletons: every point is framed, as with "all"
+    check_png(render_plot(tmp_path / "none.png", far, np.zeros(len(far), int), [], figsize=(4, 4), dpi=40,
+                          views=[(20, -60)]), (160, 160))
+
+
 def test_bad_input_raises(tmp_path):
     xyz, ids, skeletons = scene()
     with pytest.raises(ValueError, match=r"\(n, 3\)"):
@@ -86,6 +110,10 @@ def test_bad_input_raises(tmp_path):
         render_plot(tmp_path / "x.png", xyz, ids[:-1], skeletons)
     with pytest.raises(ValueError, match="views"):
         render_plot(tmp_path / "x.png", xyz, ids, skeletons, views=[])
+    with pytest.raises(ValueError, match="frame"):
+        render_plot(tmp_path / "x.png", xyz, ids, skeletons, frame="plot")
+    with pytest.raises(ValueError, match="margin"):
+        render_plot(tmp_path / "x.png", xyz, ids, skeletons, margin=-1.0)
     assert list(tmp_path.iterdir()) == []
 
 

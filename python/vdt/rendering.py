@@ -38,7 +38,7 @@ def render_plot(path: str | os.PathLike[str], points_xyz: npt.ArrayLike, tree_id
                 max_points: int = 200_000, title: str | None = None, sides: int = 8,
                 max_faces: int = 150_000, colours: Mapping[str, Any] | None = None,
                 figsize: tuple[float, float] | None = None, dpi: int = 100, point_size: float | None = None,
-                unassigned: int = 0) -> Path:
+                unassigned: int = 0, frame: str = "trees", margin: float = 1.0) -> Path:
     """Renders a plot's points and its reconstructed trees to a PNG, written
     atomically.
 
@@ -53,7 +53,10 @@ def render_plot(path: str | os.PathLike[str], points_xyz: npt.ArrayLike, tree_id
     more than ``max_faces`` quads, ``sides`` is lowered (to 3 at the least)
     and, beyond that, the cylinders are drawn as lines whose width follows
     the radius. Coordinates beyond 1 km are shown relative to a round origin
-    named in the axis labels.
+    named in the axis labels. The panels frame the trees (their points and
+    skeletons, ``margin`` metres round them) and leave out the ground
+    beyond, since a scan's ground reaches far past the plot's trees and
+    would shrink them to a corner; ``frame="all"`` frames every point.
 
     Args:
         path: The PNG to write (directories are made).
@@ -76,13 +79,17 @@ def render_plot(path: str | os.PathLike[str], points_xyz: npt.ArrayLike, tree_id
             :func:`vdt.measure_plot` labels them (the simulator's truth uses
             -1, its trees counting from 0). Negative ids are always
             unassigned.
+        frame: ``"trees"`` (the trees' points and skeletons; every point
+            when there are neither) or ``"all"`` (every point).
+        margin: Metres added round the trees' frame on every side.
 
     Returns:
         The path written.
 
     Raises:
         ValueError: For points not ``(n, 3)``, a ``tree_id`` of another
-            length, no views, or ``max_points < 1``.
+            length, no views, ``max_points < 1``, an unknown ``frame`` or a
+            negative ``margin``.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.colors import LightSource
@@ -102,11 +109,23 @@ def render_plot(path: str | os.PathLike[str], points_xyz: npt.ArrayLike, tree_id
         raise ValueError(f"views must be (elevation, azimuth) pairs, got {views!r}")
     if int(max_points) < 1:
         raise ValueError(f"max_points must be at least 1, got {max_points}")
+    if frame not in ("trees", "all"):
+        raise ValueError(f'frame must be "trees" or "all", got {frame!r}')
+    if not (np.isfinite(margin) and margin >= 0):
+        raise ValueError(f"margin must be a length of at least 0 m, got {margin}")
     skeletons = list(skeletons)
     palette = {s: c / 255.0 for s, c in _palette(colours).items()}
 
     ok = np.all(np.isfinite(xyz), axis=1)
     xyz, ids = xyz[ok], ids[ok]
+    if frame == "trees":
+        on_tree = (ids >= 0) & (ids != unassigned)
+        nodes = [s.nodes[["x", "y", "z"]].to_numpy(float) for s in skeletons]
+        framed = np.concatenate([xyz[on_tree]] + [n[np.isfinite(n).all(axis=1)] for n in nodes])
+        if len(framed):
+            lo_t, hi_t = framed.min(axis=0) - margin, framed.max(axis=0) + margin
+            inside = np.all((xyz >= lo_t) & (xyz <= hi_t), axis=1)
+            xyz, ids = xyz[inside], ids[inside]
     n_points = len(xyz)
     if n_points > max_points:
         pick = np.unique(np.round(np.linspace(0, n_points - 1, int(max_points))).astype(np.int64))
