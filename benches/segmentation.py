@@ -44,9 +44,11 @@ def main() -> None:
 
     head = ("| plot | segmentation | branch points right | leaf points right | height within 0.2 m (MAE) | "
             "N-S width within 0.3 m (MAE) | E-W width within 0.3 m (MAE) | time (s) |")
-    print(head + "\n|" + " --- |" * 8, flush=True)
     plots = (("rubber-5y", 0), ("rubber-10y", 1), ("rubber-20y", 2))
     only = sys.argv[1:]
+    if set(only) - {p for p, _ in plots}:
+        raise SystemExit(__doc__)
+    print(head + "\n|" + " --- |" * 8, flush=True)
     for preset, seed in [p for p in plots if not only or p[0] in only]:
         scan = plot(preset, seed=seed).scan(seed=seed)
         cloud = scan.points

@@ -44,7 +44,7 @@ minutes on 2 cores, and about 3 more for each further seed::
 
 from __future__ import annotations
 
-import sys
+import argparse
 import time
 from pathlib import Path
 from typing import Any
@@ -233,17 +233,20 @@ def row(label: str, raw: dict[str, list[float]]) -> str:
 def main() -> None:
     from vdt.synthetic import plot
 
-    args = sys.argv[1:]
-    n_seeds = n_draws = 1
-    if "--seeds" in args:  # e.g. ``--seeds 3``: each age at its seed and at seeds 3, 4, ...
-        k = args.index("--seeds")
-        n_seeds = int(args[k + 1])
-        del args[k:k + 2]
-    if "--draws" in args:  # e.g. ``--draws 3``: each plot measured with measure_plot(seed=0, 1, 2)
-        k = args.index("--draws")
-        n_draws = int(args[k + 1])
-        del args[k:k + 2]
-    only = args  # e.g. ``rubber-10y``: just that age
+    names = [p for p, _ in PLOTS]
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("ages", nargs="*", metavar="AGE",
+                    help=f"plots to measure, of {', '.join(names)} (default: all)")
+    ap.add_argument("--seeds", type=int, default=1,
+                    help="plots per age: its benchmark seed, then seeds 3, 4, ... (default 1)")
+    ap.add_argument("--draws", type=int, default=1,
+                    help="measure_plot runs per plot, with seed=0, 1, ... (default 1)")
+    a = ap.parse_args()
+    if a.seeds < 1 or a.draws < 1:
+        ap.error("--seeds and --draws must be at least 1")
+    if set(a.ages) - set(names):
+        ap.error(f"unknown plot {sorted(set(a.ages) - set(names))[0]!r}: choose from {', '.join(names)}")
+    n_seeds, n_draws, only = a.seeds, a.draws, a.ages
     rows = [HEAD, "|" + " --- |" * HEAD.count(" |")]
     print(HEAD, flush=True)
     for preset, seed in [p for p in PLOTS if not only or p[0] in only]:
