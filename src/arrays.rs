@@ -1,10 +1,13 @@
 //! The checks of the point arrays the bindings take, in one place, so that
 //! every function names the same fix for the same mistake.
 
-use numpy::{PyArray2, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
-use crate::errors::wrong_type;
+use crate::errors::{wrong_type, wrong_value};
+
+/// Two arrays a binding gives back, e.g. rows and their offsets.
+pub type Pair<'py, T> = (Bound<'py, PyArray1<T>>, Bound<'py, PyArray1<T>>);
 
 /// `points` as a C-contiguous float64 `(n, D)` array, or a `TypeError` saying so.
 pub fn points<'a, 'py, const D: usize>(points: &'a Bound<'py, PyAny>) -> PyResult<&'a Bound<'py, PyArray2<f64>>> {
@@ -14,4 +17,17 @@ pub fn points<'a, 'py, const D: usize>(points: &'a Bound<'py, PyAny>) -> PyResul
         return Err(wrong());
     }
     Ok(arr)
+}
+
+/// An int64 (n,) array as indices, or a `TypeError` naming it (a
+/// `ValueError` for a negative value).
+pub fn indices(a: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<usize>> {
+    let arr = a
+        .cast::<PyArray1<i64>>()
+        .map_err(|_| wrong_type(format!("{name} must be a contiguous int64 array of shape (n,)")))?;
+    let ro = arr.readonly();
+    ro.as_slice()?
+        .iter()
+        .map(|&v| usize::try_from(v).map_err(|_| wrong_value(format!("{name} holds {v}, below 0"))))
+        .collect()
 }

@@ -1,5 +1,6 @@
 //! `vdt._core`: the Python face of the `vdt` crate. Each file here mirrors a
-//! module of the core (`tape`, `measurement`, `components`, `circle`, `noise`, `ellipse`, `geometry`, `outliers`, `scanning`, `woodleaf`,
+//! module of the core (`tape`, `measurement`, `components`, `circle`, `noise`, `ellipse`, `geometry`,
+//! `neighbours`, `outliers`, `scanning`, `twigs`, `woodleaf`,
 //! `errors`) and
 //! only converts.
 
@@ -10,10 +11,12 @@ mod ellipse;
 mod errors;
 mod geometry;
 mod measurement;
+mod neighbours;
 mod noise;
 mod outliers;
 mod scanning;
 mod tape;
+mod twigs;
 mod woodleaf;
 
 use pyo3::prelude::*;
@@ -52,8 +55,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(ellipse::ellipse_foot, m)?)?;
     m.add_function(wrap_pyfunction!(ellipse::fit_ellipse_geometric, m)?)?;
     m.add_function(wrap_pyfunction!(noise::fit_surfaces, m)?)?;
+    m.add_function(wrap_pyfunction!(neighbours::points_within, m)?)?;
     m.add_function(wrap_pyfunction!(outliers::mean_neighbour_distances, m)?)?;
     m.add_function(wrap_pyfunction!(scanning::scan, m)?)?;
+    m.add_function(wrap_pyfunction!(twigs::tube_cover, m)?)?;
     m.add_function(wrap_pyfunction!(woodleaf::eigen_features, m)?)?;
     m.add_function(wrap_pyfunction!(woodleaf::majority_vote, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

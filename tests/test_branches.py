@@ -755,20 +755,56 @@ def test_twig_lines_of_a_bare_branch_are_none_and_bad_input_is_named():
         branches.twig_lines(pts, axis, radii, max_gap=0.0)
 
 
-def test_the_pairs_twig_lines_draw_from_are_a_ball_query_s_points_per_source():
+def test_the_points_twig_lines_draw_from_are_a_ball_query_s_points_per_source():
     from scipy.spatial import cKDTree
+
+    from vdt import _core
 
     rng = np.random.default_rng(3)
     src, pts = rng.uniform(0, 1, (40, 3)), rng.uniform(0, 1, (3000, 3))
     src[7] = 50.0  # a source with no point in reach
-    rows, at = branches._pairs(cKDTree(src), cKDTree(pts), 0.2, len(src))
     want = cKDTree(pts).query_ball_point(src, 0.2)
-    assert len(at) == len(src) + 1 and at[-1] == len(rows)
-    assert at[8] == at[7]
-    for i, w in enumerate(want):
-        assert sorted(rows[at[i]:at[i + 1]].tolist()) == sorted(w)
-    none, none_at = branches._pairs(cKDTree(src), cKDTree(pts + 100.0), 0.2, len(src))
+    for threads in (1, 2):
+        rows, at = _core.points_within(pts, src, radius=0.2, threads=threads)
+        assert len(at) == len(src) + 1 and at[-1] == len(rows) and at[8] == at[7]
+        for i, w in enumerate(want):
+            assert rows[at[i]:at[i + 1]].tolist() == sorted(w)  # ascending, as the draws take them
+    none, none_at = _core.points_within(pts + 100.0, src, radius=0.2)
     assert len(none) == 0 and (none_at == 0).all() and len(none_at) == len(src) + 1
+    with pytest.raises(ValueError, match="radius"):
+        _core.points_within(pts, src, radius=np.inf)
+    with pytest.raises(TypeError, match=r"\(n, 3\)"):
+        _core.points_within(pts[:, :2].copy(), src, radius=0.2)
+
+
+def test_tube_cover_counts_the_filled_steps_and_points_of_each_line():
+    from vdt import _core
+
+    rng = np.random.default_rng(4)
+    pts = rng.uniform(-0.3, 0.3, (4000, 3))
+    sources = rng.uniform(-0.1, 0.1, (5, 3))
+    rows, at = _core.points_within(pts, sources, radius=0.4)
+    d = rng.normal(size=(60, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    of = rng.integers(0, 5, 60).astype(np.int64)
+    tube, span, step = 0.03, 0.35, 0.025
+    for threads in (1, 2):
+        steps, held = _core.tube_cover(pts, sources, rows, at, d, of, tube=tube, span=span, step=step, threads=threads)
+        for m in range(60):  # the same count in numpy
+            q = pts[rows[at[of[m]]:at[of[m] + 1]]] - sources[of[m]]
+            along = q @ d[m]
+            inside = (along >= 0) & (along < span) & (np.einsum("ij,ij->i", q, q) - along**2 <= tube**2)
+            assert held[m] == inside.sum()
+            assert steps[m] == len(np.unique(np.floor(along[inside] / step)))
+    assert steps.max() <= 14 and (steps <= held).all() and held.max() > 0
+    with pytest.raises(ValueError, match="offsets"):
+        _core.tube_cover(pts, sources, rows, at[:-1], d, of, tube=tube, span=span, step=step)
+    with pytest.raises(ValueError, match="source"):
+        _core.tube_cover(pts, sources, rows, at, d, of + 5, tube=tube, span=span, step=step)
+    with pytest.raises(ValueError, match="tube"):
+        _core.tube_cover(pts, sources, rows, at, d, of, tube=0.0, span=span, step=step)
+    with pytest.raises(ValueError, match="below 0"):
+        _core.tube_cover(pts, sources, rows, at, d, of - 1, tube=tube, span=span, step=step)
 
 
 def test_twig_lines_find_a_sparsely_scanned_twig_and_follow_it_past_a_leaf_gap():

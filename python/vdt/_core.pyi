@@ -156,3 +156,37 @@ def default_params(
     margin: float | None = None,
 ) -> dict[str, float]:
     """The tape settings (metres) used for these points: detector_radius, point_radius, cell, margin, spacing."""
+
+def points_within(
+    points: npt.NDArray[np.float64],
+    queries: npt.NDArray[np.float64],
+    *,
+    radius: float,
+    threads: int = 0,
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """The rows of ``points`` nearer than ``radius`` (m) to each of ``queries`` (both C-contiguous float64 (n, 3), else ``TypeError``).
+
+    Returns ``(rows, at)``: query ``i``'s rows, ascending, are
+    ``rows[at[i]:at[i + 1]]``. NaN or inf coordinates and a radius that is
+    not positive and finite raise ``ValueError``.
+    """
+
+def tube_cover(
+    points: npt.NDArray[np.float64],
+    sources: npt.NDArray[np.float64],
+    rows: npt.NDArray[np.int64],
+    at: npt.NDArray[np.int64],
+    lines: npt.NDArray[np.float64],
+    line_source: npt.NDArray[np.int64],
+    *,
+    tube: float,
+    span: float,
+    step: float,
+    threads: int = 0,
+) -> tuple[npt.NDArray[np.uint32], npt.NDArray[np.uint32]]:
+    """For each line (unit direction ``lines[l]`` from ``sources[line_source[l]]``), the ``step``-long steps of its first ``span`` (m) holding a point within ``tube`` (m) of it, and the points its tube holds.
+
+    A line's candidates are its source's points ``points[rows[at[s]:at[s + 1]]]``.
+    Returns ``(steps, held)``. Bad offsets, rows, sources, lengths or
+    non-finite values raise ``ValueError``.
+    """

@@ -23,7 +23,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from .pointcloud import as_kdtree, check_seed, positive_lengths, principal_direction, unit_ray
+from . import _core
+from .pointcloud import as_kdtree, check_seed, check_threads, positive_lengths, principal_direction, unit_ray
 from .slicing import Slice, axis_points, centre_radius, piece_at, plane_frame, track
 
 __all__ = ["BranchSeed", "TracedBranch", "Twig", "extent_along", "tip_spread", "bark_density", "beyond_bark", "branch_seeds",
@@ -1212,6 +1213,7 @@ def twig_lines(
     max_gap: float = 0.15,
     max_length: float = 1.0,
     seed: int | tuple[int, ...] = 0,
+    threads: int | None = None,
 ) -> list[Twig]:
     """Finds the twigs of a traced branch: lines of points leaving its bark.
 
@@ -1258,6 +1260,8 @@ def twig_lines(
         seed: Seed of the draws (an int, or several, as
             :func:`numpy.random.default_rng` takes them): same input and
             seed, same twigs.
+        threads: Threads of the core's neighbour search and tube counts
+            (None: all cores); the twigs do not depend on them.
 
     Returns:
         The twigs found, best filled first.
@@ -1285,6 +1289,7 @@ def twig_lines(
         raise ValueError(f"{len(a)} axis points but {len(r)} radii")
     positive_lengths(max_gap=max_gap, max_length=max_length)
     seed = tuple(check_seed(s) for s in seed) if isinstance(seed, tuple) else check_seed(seed)
+    threads = check_threads(threads)
     if len(a) < 2 or len(p) == 0 or not (np.isfinite(a).all() and np.isfinite(r).all()):
         return []
     rng = np.random.default_rng(seed)
@@ -1318,20 +1323,21 @@ def twig_lines(
     cos_lo, cos_hi = np.cos(np.radians(angles[1])), np.cos(np.radians(angles[0]))
     picked = rng.choice(sources, min(starts, len(sources)), replace=False)
     p_through, p_shell = p[through], p[shell]
-    from_picked = cKDTree(p[picked])
-    # each source's through points (in order: the draws take them so) and
-    # shell points, as slices of two arrays of pairs, not a list per source
-    ahead, ahead_at = _pairs(from_picked, cKDTree(p_through), TWIG_THROUGH[1] + 0.05, len(picked))
-    around, around_at = _pairs(from_picked, cKDTree(p_shell), span + TWIG_TUBE, len(picked))
+    # each source's through points (ascending: the draws take them so) and
+    # shell points, as slices of two arrays of rows, not a list per source
+    from_picked = np.ascontiguousarray(p[picked])
+    ahead, ahead_at = _core.points_within(np.ascontiguousarray(p_through), from_picked,
+                                          radius=TWIG_THROUGH[1] + 0.05, threads=threads)
+    p_shell = np.ascontiguousarray(p_shell)
+    around, around_at = _core.points_within(p_shell, from_picked, radius=span + TWIG_TUBE, threads=threads)
     foot = on_axis.query(p[picked])[1]
-    lines: list[tuple[float, int, int, FloatArray]] = []
+    kept_dirs: list[FloatArray] = []
+    kept_from: list[npt.NDArray[np.intp]] = []
     for i, (src, k) in enumerate(zip(picked, foot)):
-        nb, sn = ahead[ahead_at[i]:ahead_at[i + 1]], around[around_at[i]:around_at[i + 1]]
-        if not len(nb) or len(sn) < 8:
+        nb = ahead[ahead_at[i]:ahead_at[i + 1]]
+        if not len(nb) or around_at[i + 1] - around_at[i] < 8:
             continue
-        # the draws from the through points in ascending order, as the
-        # lists of a ball query came: same seed, same twigs as before
-        dirs = p_through[rng.choice(np.sort(nb), min(draws, len(nb)), replace=False)] - p[src]
+        dirs = p_through[rng.choice(nb, min(draws, len(nb)), replace=False)] - p[src]
         length = np.linalg.norm(dirs, axis=1)
         dirs = dirs[length > 0.05] / length[length > 0.05, None]
         # followed back, the line must meet the branch's axis, at an angle a
@@ -1349,29 +1355,34 @@ def twig_lines(
         cos = np.abs(b)
         dirs = dirs[(miss <= dense_r[k] + 0.02) & (t <= 0.05) & (np.abs(along_axis) <= 0.5)
                     & (cos >= cos_lo) & (cos <= cos_hi)]
-        if not len(dirs):
-            continue
-        q = p_shell[sn] - p[src]
-        along = q @ dirs.T
-        in_tube = (np.einsum("ij,ij->i", q, q)[:, None] - along**2 <= TWIG_TUBE**2) & (along >= 0) & (along < span)
-        ii, jj = np.nonzero(in_tube)
-        filled = np.zeros((n_steps, len(dirs)), bool)
-        filled[np.floor(along[ii, jj] / step).astype(int), jj] = True
-        cover = filled.sum(axis=0) / n_steps
-        held = np.bincount(jj, minlength=len(dirs))
+        if len(dirs):
+            kept_dirs.append(dirs)
+            kept_from.append(np.full(len(dirs), i, np.int64))
+    lines: list[tuple[float, int, int, FloatArray]] = []
+    if kept_dirs:
+        # how evenly each line's tube is filled, all lines at once in the core
+        dirs, line_from = np.concatenate(kept_dirs), np.concatenate(kept_from)
+        steps, held = _core.tube_cover(p_shell, from_picked, around, around_at, dirs, line_from, tube=TWIG_TUBE,
+                                       span=span, step=step, threads=threads)
+        cover = steps / n_steps
         for m in np.flatnonzero(cover >= min_cover):
-            lines.append((float(cover[m]), int(held[m]), int(src), dirs[m]))
+            lines.append((float(cover[m]), int(held[m]), int(picked[line_from[m]]), dirs[m]))
     lines.sort(key=lambda x: (-x[0], -x[1]))
     taken: list[Twig] = []
     used: set[int] = set()  # the points of the twigs taken: no start of another
     cos_same = np.cos(np.radians(15.0))
+    widest = TWIG_TUBE * (1 + max_length / 0.3)  # the tube's radius at its far end
+    along_line = np.linspace(0.0, max_length, int(np.ceil(max_length / min(widest, 0.05))) + 1)
+    ball_r = float(np.hypot(0.5 * along_line[1], widest)) * (1 + 1e-9)
     for _, _, src, dd in lines:
         if src in used or any(float(dd @ t.direction) > cos_same and _off_line(p[src], t) < 2 * TWIG_TUBE
                             for t in taken):
             continue
         start = p[src]
-        rows = np.asarray(tree.query_ball_point(start + 0.5 * max_length * dd, 0.5 * max_length + 3 * TWIG_TUBE,
-                                                return_sorted=False), np.intp)
+        # the tube's points from small balls along it: one ball round the
+        # whole line would hold fifty times as many of the crown's points
+        balls = start + np.outer(along_line, dd)
+        rows = np.unique(np.concatenate([np.asarray(r, np.intp) for r in tree.query_ball_point(balls, ball_r)]))
         rel = p[rows] - start
         along = rel @ dd
         on = ((np.linalg.norm(rel - np.outer(along, dd), axis=1) <= TWIG_TUBE * (1 + np.maximum(along, 0) / 0.3))
@@ -1383,19 +1394,6 @@ def twig_lines(
         used.update(rows.tolist())
         taken.append(Twig(start, dd, end, np.sort(rows)))
     return taken
-
-
-def _pairs(a: Any, b: Any, r: float, n: int) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
-    """The points of the tree ``b`` within ``r`` (m) of each of the ``n``
-    points of the tree ``a``: rows of ``b``, those of ``a``'s point ``i`` at
-    ``[at[i]:at[i + 1]]``, in no particular order. One array of pairs, not
-    a Python list per point (:meth:`scipy.spatial.cKDTree.query_ball_point`):
-    building those lists took a third of :func:`twig_lines`' time."""
-    m = a.sparse_distance_matrix(b, r, output_type="ndarray")
-    i = m["i"]
-    # a stable sort of small integers is a radix sort: linear in the pairs
-    order = np.argsort(i.astype(np.int16 if n < 2**15 else np.int32), kind="stable")
-    return m["j"][order].astype(np.intp), np.r_[0, np.cumsum(np.bincount(i, minlength=n))]
 
 
 def _off_line(point: FloatArray, twig: Twig) -> float:

@@ -58,6 +58,7 @@ def upper_stem_options(max_thickness: float) -> dict[str, float]:
 def traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.intp], branch_step: float,
                  stem_step: float, thickness: float, max_thickness: float, seed: int = 0,
                  tops: tuple[cKDTree, npt.NDArray[np.intp]] | None = None, kd: cKDTree | None = None,
+                 threads: int | None = None,
                  ) -> tuple[dict[int, npt.NDArray[np.intp]], dict[int, npt.NDArray[np.intp]]]:
     """The points each tree's traced branches and stem reach (``first``: a
     :func:`vdt.pipeline._slice_trees` with branch tracing), as seeds of a second
@@ -86,7 +87,8 @@ def traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.i
     would open on past them, into a neighbour's top (see
     ``benches/RESULTS.md``, "Twigs claim the leaves round them").
 
-    ``kd``: a KD-tree of ``xyz[free]``, if there is one already."""
+    ``kd``: a KD-tree of ``xyz[free]``, if there is one already;
+    ``threads``: of the twig search's core (None: all cores)."""
     _, _, jobs_meta, _, branch_rows = first
     if kd is None:
         kd = cKDTree(xyz[free])
@@ -94,7 +96,8 @@ def traced_reach(first: tuple[Any, ...], xyz: FloatArray, free: npt.NDArray[np.i
     nodes = stem_nodes(jobs_meta)
     known: dict[int, list[npt.NDArray[np.intp]]] = {}
     twigs: dict[int, list[npt.NDArray[np.intp]]] = {}
-    for b, found in zip(branch_rows, branch_twigs(kd, branch_rows, axes, radii, passing, seed, stems=nodes)):
+    found_twigs = branch_twigs(kd, branch_rows, axes, radii, passing, seed, stems=nodes, threads=threads)
+    for b, found in zip(branch_rows, found_twigs):
         if found is None:
             continue
         known.setdefault(b["tree_id"], []).extend(pieces.get((b["tree_id"], b["branch_id"]), []))

@@ -461,7 +461,7 @@ def measure_plot(
             ``crown_volume`` stays the convex hull's. On simulated rubber
             crowns 1 m gives about 0.8 of the hull. The triangulation takes
             a few seconds per 100,000 crown points.
-        jobs: Threads for the wood/leaf features and the tape (default all
+        jobs: Threads for the wood/leaf features, the twig search and the tape (default all
             cores); results do not depend on it.
         seed: Seed of the stem fits, the branch seeds' line search and the
             tape: same input and seed, same result.
@@ -578,7 +578,7 @@ def measure_plot(
             # one tree of the points stem tops are followed through, for both rounds
             tops = crowns.top_points(xyz, free, dropped_xyz)
             reach, twigs = crowns.traced_reach(first, xyz, free, branch_step, step, thickness, max_thickness, seed,
-                                               tops=tops, kd=free_kd)
+                                               tops=tops, kd=free_kd, threads=jobs)
             # the segmentation knows the trees by their stems' detected ids,
             # which a stump left out before them no longer matches
             known = {detected[tree_id - 1]: rows for tree_id, rows in reach.items()}

@@ -14,8 +14,10 @@
 //! parallel). Beside them, [`components`] (a slice split into its pieces by
 //! DBSCAN, for the slicing stage), [`noise`] (local surface fits of a slice),
 //! [`outliers`] (each point's mean distance to its neighbours, for the ground
-//! stage's noise filter) and [`woodleaf`] (neighbourhood shape features of a
-//! 3D cloud, to tell wood from leaves). All lengths are metres.
+//! stage's noise filter), [`woodleaf`] (neighbourhood shape features of a
+//! 3D cloud, to tell wood from leaves) and [`twigs`] (how evenly points
+//! fill the tube round a line leaving a branch, for the twig search), all
+//! on the one neighbour search of [`neighbours`]. All lengths are metres.
 //!
 //! ```
 //! use vdt::{measure_slice, TapeParams};
@@ -45,6 +47,7 @@ pub mod outliers;
 pub mod scanning;
 pub mod slice;
 pub mod tape;
+pub mod twigs;
 pub mod woodleaf;
 
 pub use batch::{measure_slices, measure_slices_each};

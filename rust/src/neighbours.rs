@@ -346,6 +346,61 @@ pub(crate) fn per_point<T: Send>(
     }))
 }
 
+/// The points within a radius of each query, as one array of rows and the
+/// offsets into it: a compressed list of lists, with nothing allocated per
+/// query on the Python side.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Within {
+    /// Rows of the points, query by query, ascending within each query.
+    pub rows: Vec<usize>,
+    /// Query `i`'s rows are `rows[at[i]..at[i + 1]]`; `queries + 1` offsets.
+    pub at: Vec<usize>,
+}
+
+/// The rows of `points` nearer than `radius` (m) to each of `queries`, on
+/// `threads` threads (`0` = all cores); the answer does not depend on their
+/// number.
+///
+/// Errors: a NaN or infinite coordinate (in either), a radius that is not
+/// positive and finite, or threads that cannot be started.
+///
+/// ```
+/// let pts = [[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [1.0, 0.0, 0.0]];
+/// let w = vdt::neighbours::points_within(&pts, &[[0.0, 0.0, 0.0], [0.9, 0.0, 0.0]], 0.15, 1).unwrap();
+/// assert_eq!(w.at, vec![0, 2, 3]);
+/// assert_eq!(w.rows, vec![0, 1, 2]);
+/// ```
+pub fn points_within(points: &[[f64; 3]], queries: &[[f64; 3]], radius: f64, threads: usize) -> Result<Within> {
+    check_cloud(points, radius, 1)?;
+    check_cloud(queries, radius, 1)?;
+    if !radius.is_finite() {
+        return Err(invalid(format!(
+            "radius must be a finite length in metres, got {radius}"
+        )));
+    }
+    let mut at = Vec::with_capacity(queries.len() + 1);
+    at.push(0);
+    if points.is_empty() {
+        at.resize(queries.len() + 1, 0);
+        return Ok(Within { rows: Vec::new(), at });
+    }
+    // bins a radius wide: a query looks at 3 x 3 x 3 of them, and all but
+    // a few of the points there are its answer's
+    let grid = Grid::new(points, radius);
+    let each = per_point(queries.len(), threads, |nb, i| {
+        grid.neighbours_within(&queries[i], usize::MAX, radius, nb);
+        let mut rows: Vec<usize> = nb.iter().map(|&(_, j)| j).collect();
+        rows.sort_unstable();
+        rows
+    })?;
+    let mut rows = Vec::with_capacity(each.iter().map(Vec::len).sum());
+    for r in each {
+        rows.extend_from_slice(&r);
+        at.push(rows.len());
+    }
+    Ok(Within { rows, at })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -375,5 +430,27 @@ mod tests {
                 assert_eq!(nb, brute, "point {i}, bin {bin}");
             }
         }
+    }
+
+    #[test]
+    fn points_within_matches_brute_force_on_any_threads() {
+        let pts: Vec<[f64; 3]> = (0..500)
+            .map(|i| {
+                let t = i as f64;
+                [(t * 0.37).sin(), (t * 0.91).cos() * 0.5, (t * 0.13) % 1.0]
+            })
+            .collect();
+        let queries: Vec<[f64; 3]> = pts.iter().step_by(7).map(|p| [p[0] + 0.01, p[1], p[2]]).collect();
+        let one = points_within(&pts, &queries, 0.2, 1).unwrap();
+        assert_eq!(one, points_within(&pts, &queries, 0.2, 2).unwrap());
+        for (i, q) in queries.iter().enumerate() {
+            let brute: Vec<usize> = (0..pts.len())
+                .filter(|&j| (0..3).map(|a| (pts[j][a] - q[a]).powi(2)).sum::<f64>() < 0.04)
+                .collect();
+            assert_eq!(one.rows[one.at[i]..one.at[i + 1]], brute[..], "query {i}");
+        }
+        assert!(points_within(&pts, &queries, f64::INFINITY, 1).is_err());
+        assert!(points_within(&pts, &[[f64::NAN, 0.0, 0.0]], 0.1, 1).is_err());
+        assert_eq!(points_within(&[], &queries[..2], 0.1, 1).unwrap().at, vec![0, 0, 0]);
     }
 }
