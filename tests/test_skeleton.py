@@ -76,6 +76,24 @@ def test_build_skeleton_marks_sources_bridges_gaps_and_reaches_the_top():
     assert n["parent"].tolist() == [-1, 0, 1, 2, 3, 4, 5, 6]
 
 
+def test_a_section_far_wider_than_the_stem_below_is_not_taken_for_its_radius():
+    from vdt.skeleton import MAX_WIDENING, build_skeleton
+
+    tree = pd.Series({"tree_id": 1, "x": 0.0, "y": 0.0, "z": 0.0, "height": 4.0})
+    d = [0.30, 0.28, 0.27, 0.30, 0.60, 0.55, 0.24, 0.25]  # a swelling of a tenth, then a crown clump read closed
+    rows = [(k, 1, 0, 0.5 * (k + 1), "stem", 0.0, 0.0, 0.5 * (k + 1), dk, True, False) for k, dk in enumerate(d)]
+    sk = build_skeleton(tree, _sections(rows), step=0.5)
+    n = sk.nodes.iloc[1:9]  # the sections' nodes, between the base and the tip
+    assert n["source"].tolist() == ["measured"] * 4 + ["inferred"] * 2 + ["measured"] * 2
+    # the clump's radii come from the stem round it, interpolated along the axis
+    assert n["radius"].tolist()[4:6] == pytest.approx([0.15 - 0.03 / 3, 0.15 - 2 * 0.03 / 3])
+    assert sk.info[0]["too_wide"] == 2
+    assert 0.30 < MAX_WIDENING * 0.28 and 0.60 > MAX_WIDENING * 0.30
+    # a stem that only tapers keeps every section
+    rows = [(k, 1, 0, 0.5 * (k + 1), "stem", 0.0, 0.0, 0.5 * (k + 1), 0.3 - 0.02 * k, True, False) for k in range(8)]
+    assert build_skeleton(tree, _sections(rows), step=0.5).info[0]["too_wide"] == 0
+
+
 def test_build_skeleton_hangs_branches_on_the_stem():
     from vdt.skeleton import build_skeleton
 

@@ -30,6 +30,14 @@ FloatArray = npt.NDArray[np.float64]
 #: Where a node's radius came from.
 SOURCES = ("measured", "gap_filled", "inferred")
 
+#: How much wider (a factor) a stem section may read than the median of the
+#: last three below it that were kept, before its radius counts as not
+#: measured (:func:`build_skeleton`). A stem tapers; a whorl swells it by a
+#: fifth or so. Twice as wide is a crown clump or a neighbour's wood that
+#: the tape closed round: on the real pine_plot.laz two sections 60 m up a
+#: 29 cm pine read 38 and 41 cm, over sections of 17 to 22 cm below.
+MAX_WIDENING = 1.3
+
 #: Columns of :attr:`Skeleton.nodes`.
 NODE_COLUMNS = ["node_id", "parent", "branch_id", "order", "x", "y", "z", "radius", "s", "source", "section_id"]
 
@@ -51,7 +59,8 @@ class Skeleton:
         info: Per-branch facts (``branch_id`` to a dict: ``length`` (m),
             ``base_diameter`` (m), ``included_angle`` (degrees between the
             stem and the branch's base direction), ``bridged`` (gaps
-            crossed without a measurement)).
+            crossed without a measurement); the stem's also ``too_wide``
+            (sections whose radius was set aside, see :func:`build_skeleton`)).
     """
 
     tree_id: int
@@ -127,6 +136,21 @@ def _diameter(sec: pd.DataFrame) -> FloatArray:
     return sec[col].to_numpy(dtype=float)
 
 
+def _too_wide(r: FloatArray) -> npt.NDArray[np.bool_]:
+    """Which radii (NaN: none), in order up the stem, exceed
+    :data:`MAX_WIDENING` times the median of the last three kept below them."""
+    out = np.zeros(len(r), bool)
+    kept: list[float] = []
+    for i, v in enumerate(r):
+        if not np.isfinite(v):
+            continue
+        if kept and v > MAX_WIDENING * float(np.median(kept[-3:])):
+            out[i] = True
+        else:
+            kept.append(float(v))
+    return out
+
+
 def _fill_radii(s: FloatArray, r: FloatArray) -> FloatArray:
     """Missing radii (NaN) interpolated along the axis from the measured ones
     (held flat beyond them); all NaN if none was measured."""
@@ -153,7 +177,11 @@ def build_skeleton(tree: Any, sections: pd.DataFrame, branches: pd.DataFrame | N
     gaps were filled first; a slice the tape could not close, a stretch with
     no slice (more than 1.5 ``step`` between two: nodes are added every
     ``step``, linearly, and counted in ``info[0]["bridged"]``), the base and
-    the tip are ``"inferred"``. Each traced branch (``branches``, with its
+    the tip are ``"inferred"``, and so is a section more than
+    :data:`MAX_WIDENING` times as wide as the median of the last three
+    kept below it (counted in ``info[0]["too_wide"]``): a stem tapers, and
+    such a section is a crown clump or a neighbour's wood the tape closed
+    round. Each traced branch (``branches``, with its
     ``kind == "branch"`` sections) hangs from the stem node nearest below
     where it leaves, starts on the stem axis and ends in an inferred tip at
     its length.
@@ -189,6 +217,10 @@ def build_skeleton(tree: Any, sections: pd.DataFrame, branches: pd.DataFrame | N
     ss = sec["s"].to_numpy(dtype=float)
     rr = np.where(sec["closed"].to_numpy(bool), 0.5 * _diameter(sec), np.nan)
     src = [_source(r) for _, r in sec.iterrows()]
+    # a section far wider than the stem below it is no measure of the stem
+    wide = _too_wide(rr)
+    rr[wide] = np.nan
+    src = ["inferred" if w else so for w, so in zip(wide, src)]
     ids = sec["section_id"].to_numpy(int)
     # bridge the gaps: inferred nodes every step between sections too far apart
     P, S, R, SRC, IDS = [base], [0.0], [np.nan], ["inferred"], [-1]
@@ -233,7 +265,7 @@ def build_skeleton(tree: Any, sections: pd.DataFrame, branches: pd.DataFrame | N
     if np.isfinite(top) and d[2] > 0 and base[2] + top > last[2] + 0.05:
         tip = last + d * ((base[2] + top - last[2]) / d[2])
         node(parent, 0, 0, tip, 0.0, S[-1] + float(np.linalg.norm(tip - last)), "inferred", -1)
-    info[0] = {"length": float(S[-1]), "bridged": bridged,
+    info[0] = {"length": float(S[-1]), "bridged": bridged, "too_wide": int(wide.sum()),
                "base_diameter": float(2 * R_arr[0]) if np.isfinite(R_arr[0]) else np.nan, "included_angle": np.nan}
 
     if branches is not None and len(branches):
