@@ -227,8 +227,8 @@ def render_plot(path: str | os.PathLike[str], points_xyz: npt.ArrayLike, tree_id
         shown = f", {len(xyz):,} shown" if len(xyz) < n_points else ""
         title = f"{n_trees} reconstructed tree{'s' * (n_trees != 1)} and {n_points:,} points{shown}"
     fig.suptitle(title)
-    fig.subplots_adjust(left=0.02, right=0.98, bottom=0.03, top=max(0.6, 1.0 - 0.8 / figsize[1]), wspace=0.05,
-                        hspace=0.08)
+    fig.subplots_adjust(left=0.02, right=0.98, bottom=0.05, top=max(0.6, 1.0 - 0.8 / figsize[1]), wspace=0.05,
+                        hspace=0.2)
     path = Path(path)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=dpi)
