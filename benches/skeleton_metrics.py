@@ -18,7 +18,9 @@ true one) is compared with its truth:
   that branch if its origin, where its axis meets the stem's, is within
   35 cm of the true one. Where two traced branches find the same one, the
   nearer origin counts and the other is a false one;
-- stem volume: the skeleton's frusta against the true sections (area x 0.5 m);
+- stem volume: the skeleton's frusta against the true stem's volume (its sections' areas
+  integrated from the ground to its top, `Tree.truth()["stem_volume"]`; until
+  2026-12-25 the true sections' areas times 0.5 m, 4 to 9 % short);
 - stem top: how far short of the stem's true end (arc length) its
   measured sections stop, the share within 0.5 m and the median.
 - the same height and widths from each tree's true points (above the
@@ -179,8 +181,7 @@ def evaluate(preset: str, seed: int, draw: int = 0, scanned: tuple[Any, Any] | N
                 raw[k + "_true_points"].append(abs(cm[k] - float(tr[k])))
         # how far short of the stem's true end (arc length) its sections stop
         raw["stem_top"].append(float(tr["stem_length"]) - float(got["stem_top"]))
-        ts = sec[(sec.tree_id == tr["tree_id"]) & (sec.kind == "stem")]
-        raw["volume"].append(float(got["stem_volume"]) / float((ts["area"] * 0.5).sum()))
+        raw["volume"].append(float(got["stem_volume"]) / float(tr["stem_volume"]))
         tb = sec[(sec.tree_id == tr["tree_id"]) & (sec.kind == "branch_base")].reset_index(drop=True)
         fb = res.branches[res.branches.tree_id == got["tree_id"]].reset_index(drop=True)
         raw["n_true_b"][0] += len(tb)

@@ -494,7 +494,6 @@ def test_failed_branch_tracing_keeps_the_stem(branched_tree, monkeypatch):
 
 
 def test_tree_metrics_against_truth(scan, result):
-    truth_sec = scan.truth.sections
     for tr, got, _ in _match(result, scan.truth.trees):
         assert abs(got["tilt"] - tr["tilt"]) < 1.0
         # crowns of neighbours 2 m apart in a row interlock: the segmentation
@@ -502,10 +501,8 @@ def test_tree_metrics_against_truth(scan, result):
         assert abs(got["crown_width_ns"] - tr["crown_width_ns"]) < 0.5
         assert abs(got["crown_width_ew"] - tr["crown_width_ew"]) < 0.5
         assert 0.6 < got["crown_volume"] / tr["crown_volume"] < 1.1
-        # the stem's volume: the skeleton's frusta against the true sections
-        ts = truth_sec[(truth_sec.tree_id == tr["tree_id"]) & (truth_sec.kind == "stem")]
-        true_volume = float((ts["area"] * 0.5).sum())
-        assert got["stem_volume"] == pytest.approx(true_volume, rel=0.2)
+        # the stem's volume: the skeleton's frusta against the true stem's
+        assert got["stem_volume"] == pytest.approx(tr["stem_volume"], rel=0.15)
     summary = result.table2()
     assert summary.loc["height", "n"] == 4 and "±" in summary.loc["height", "text"]
 

@@ -39,6 +39,8 @@ def test_straight_circular_stem_dbh_is_twice_the_taper_radius_at_breast_height()
     assert t["tilt"] == pytest.approx(0.0, abs=1e-9)
     assert (t["x"], t["y"]) == (1.0, 2.0)
     assert t["height"] == pytest.approx(10.0, abs=1e-9)  # the tip, no leaves
+    # a frustum from r 0.2 to 0.1 over 10 m
+    assert t["stem_volume"] == pytest.approx(math.pi * 10.0 * (0.04 + 0.02 + 0.01) / 3, rel=1e-6)
 
 
 def test_lobed_stem_dbh_is_its_outlines_hull_perimeter_over_pi():
