@@ -740,8 +740,12 @@ def test_twig_lines_find_each_twig_and_no_leaf_or_passing_twig():
         assert np.isin(t.points, rows).mean() > 0.9  # and little else
         # the line ends where the twig does, measured from its start by the bark
         assert float((t.start - base) @ d) + t.length == pytest.approx(length, abs=0.05)
-    again = branches.twig_lines(pts, axis, radii, seed=1)
-    assert [t.points.tolist() for t in again] == [t.points.tolist() for t in found]
+    # the same twigs again, on one thread or two
+    for threads in (1, 2):
+        again = branches.twig_lines(pts, axis, radii, seed=1, threads=threads)
+        assert [t.points.tolist() for t in again] == [t.points.tolist() for t in found]
+    with pytest.raises(ValueError, match="threads"):
+        branches.twig_lines(pts, axis, radii, threads=0)
 
 
 def test_twig_lines_of_a_bare_branch_are_none_and_bad_input_is_named():
