@@ -1325,14 +1325,13 @@ def twig_lines(
     p_through, p_shell = p[through], p[shell]
     # each source's through points (ascending: the draws take them so) and
     # shell points, as slices of two arrays of rows, not a list per source
-    from_picked = np.ascontiguousarray(p[picked])
-    ahead, ahead_at = _core.points_within(np.ascontiguousarray(p_through), from_picked,
-                                          radius=TWIG_THROUGH[1] + 0.05, threads=threads)
-    p_shell = np.ascontiguousarray(p_shell)
+    # rows picked out of the tree's float64 points are C-contiguous, as the core takes them
+    from_picked = p[picked]
+    ahead, ahead_at = _core.points_within(p_through, from_picked, radius=TWIG_THROUGH[1] + 0.05, threads=threads)
     around, around_at = _core.points_within(p_shell, from_picked, radius=span + TWIG_TUBE, threads=threads)
     foot = on_axis.query(p[picked])[1]
     kept_dirs: list[FloatArray] = []
-    kept_from: list[npt.NDArray[np.intp]] = []
+    kept_from: list[npt.NDArray[np.int64]] = []
     for i, (src, k) in enumerate(zip(picked, foot)):
         nb = ahead[ahead_at[i]:ahead_at[i + 1]]
         if not len(nb) or around_at[i + 1] - around_at[i] < 8:
