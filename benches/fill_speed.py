@@ -5,7 +5,10 @@ circles of 3 to 15 cm radius, 20 to 400 points, 4 mm of range noise, one
 occluded sector of 60 to 240 degrees. Times ``fit_ellipse(method=
 "geometric")`` and ``fill_gaps(method="auto")`` (what ``measure_plot``
 runs on every incomplete slice) over 400 such slices, one thread, and
-prints slices per second::
+prints slices per second; and ``fill_gaps(method="paper")`` on one dense
+slice (2,000 points drawn round an ellipse, the 1,511 outside a
+103-degree gap kept; best of three, after a warm-up), which a unit test
+used to time::
 
     python benches/fill_speed.py
 """
@@ -47,6 +50,14 @@ def main() -> None:
                 failed += 1  # an implausible fit refused: counted, as the pipeline does
         dt = time.perf_counter() - t0
         print(f"| {name} | {len(slices)} ({failed} refused) | {median} | {dt:.2f} | {len(slices) / dt:,.0f} |")
+    dense = ellipse(0.2, 0.12, 0.4).sample(2000, gaps=[(1.2, 3.0)], seed=1)
+    fill_gaps(dense)  # warm-up
+    best = np.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        fill_gaps(dense, method="paper")
+        best = min(best, time.perf_counter() - t0)
+    print(f"| fill_gaps paper, one dense slice | 1 | {len(dense)} | {best:.3f} | {1 / best:,.0f} |")
 
 
 if __name__ == "__main__":

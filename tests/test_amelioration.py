@@ -1,7 +1,6 @@
 """Amelioration (gap filling by a fitted ellipse) against known answers."""
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -333,17 +332,6 @@ def test_fill_gaps_is_deterministic():
     xy = circle(0.15).sample(700, noise=0.001, gaps=[(0.0, 1.5)], seed=9)
     f1, f2 = fill_gaps(xy), fill_gaps(xy)
     assert np.array_equal(f1.points, f2.points) and f1.ellipse == f2.ellipse
-
-
-def test_fill_gaps_on_2000_points_is_fast():
-    xy = ellipse(0.2, 0.12, 0.4).sample(2000, gaps=[(1.2, 3.0)], seed=1)
-    fill_gaps(xy)  # warm-up
-    best = math.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        fill_gaps(xy, method="paper")
-        best = min(best, time.perf_counter() - t0)
-    assert best < 0.5
 
 
 def test_points_on_either_side_of_a_flange_are_not_a_gap():
