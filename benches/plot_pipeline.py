@@ -7,7 +7,10 @@ Three parts, each a table on stdout and in ``benches/out/plot_pipeline.md``:
    4 mm noise. Per plot: trees found (a detected tree matches a true one
    whose stem base is within 30 cm), false trees, how many found trees have
    a closed stem section at every 0.5 m from 0.5 m to the true crown base,
-   DBH RMSE of the tape and of the circle fit, and time.
+   DBH RMSE of the tape and of the circle fit, the closed stem sections
+   above the true crown base against the truth's at the same arc length
+   (their count, the RMSE of their area diameter, and the share within
+   10 % of it), and time.
 2. Speed and memory (``--speed``): the whole pipeline from a LAZ file on the
    rubber-5y plot (5.7 M points), and on ``treeiso/LPine1_demo.laz`` (1.5 M
    real points), each in a fresh process so that its peak resident memory
@@ -63,7 +66,8 @@ def simulated() -> str:
     from vdt.synthetic import plot
 
     rows = ["| plot | points | trees | found | false | stem sections to crown base | DBH RMSE tape (cm) | "
-            "DBH RMSE circle fit (cm) | time (s) |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+            "DBH RMSE circle fit (cm) | stem sections in the crown: n, diameter RMSE (cm), within 10 % | time (s) |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for preset, seed in (("rubber-5y", 0), ("rubber-10y", 1), ("rubber-20y", 2)):
         scan = plot(preset, seed=seed).scan(seed=seed)
         t0 = time.perf_counter()
@@ -72,16 +76,27 @@ def simulated() -> str:
         pairs, false = _match(res, scan.truth.trees)
         found = [(tr, got) for tr, got in pairs if got is not None]
         complete = 0
+        upper = []  # (measured, true) area diameters of the stem sections above the crown base
+        true_sec = scan.truth.sections[scan.truth.sections.kind != "branch_base"]
         for tr, got in found:
             sec = res.sections[(res.sections.tree_id == got["tree_id"]) & (res.sections.kind == "stem")
                                & res.sections.closed]
             need = np.round(np.arange(0.5, tr["crown_base_height"] + 1e-9, 0.5), 3)
             complete += set(need) <= set(np.round(sec["s"], 3))
+            own = true_sec[true_sec.tree_id == tr["tree_id"]]
+            for _, m in sec[sec["s"] > tr["crown_base_height"]].iterrows():
+                k = int(np.abs(own["s"].to_numpy() - m["s"]).argmin()) if len(own) else -1
+                if k >= 0 and abs(own["s"].iloc[k] - m["s"]) < 0.01:
+                    upper.append((m["area_diameter"], own["area_diameter"].iloc[k]))
+        up = np.array(upper).reshape(-1, 2)
+        up_rmse = float(np.sqrt(np.mean((up[:, 0] - up[:, 1]) ** 2))) * 100 if len(up) else float("nan")
+        up_ok = float(np.mean(np.abs(up[:, 0] / up[:, 1] - 1) <= 0.1)) * 100 if len(up) else float("nan")
         e_tape = [got["dbh"] - tr["dbh"] for tr, got in found if np.isfinite(got["dbh"])]
         e_circ = [got["dbh_circle"] - tr["dbh"] for tr, got in found if np.isfinite(got["dbh_circle"])]
         rmse = lambda e: float(np.sqrt(np.mean(np.square(e)))) * 100 if e else float("nan")  # noqa: E731
         rows.append(f"| {preset} seed {seed} | {len(scan.points):,} | {len(pairs)} | {len(found)} | {false} | "
-                    f"{complete}/{len(found)} | {rmse(e_tape):.2f} ({len(e_tape)}) | {rmse(e_circ):.2f} | {dt:.1f} |")
+                    f"{complete}/{len(found)} | {rmse(e_tape):.2f} ({len(e_tape)}) | {rmse(e_circ):.2f} | "
+                    f"{len(up)}, {up_rmse:.2f}, {up_ok:.0f} % | {dt:.1f} |")
         print(rows[-1], flush=True)
     return "\n".join(rows)
 

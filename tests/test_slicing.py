@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import vdt
-from vdt.slicing import Slice, StemAxis, components, cut_slices, stem_axis
+from vdt.slicing import Slice, StemAxis, components, cut_slices, stem_axis, stem_component, stem_ring
 from _shapes import angle_deg, tube
 from vdt.synthetic import Mesh, Scene, Stem, Tree, plot
 from vdt.synthetic.scene import Ground
@@ -168,6 +168,39 @@ def test_components_of_a_slice_through_a_whorl_put_the_stem_first() -> None:
     # no point in two components, all indices valid
     allidx = np.concatenate(comps)
     assert len(np.unique(allidx)) == len(allidx) and allidx.max() < len(sl.xy)
+
+
+def test_stem_ring_leaves_out_the_branch_base_joined_to_the_stem() -> None:
+    """10 cm above a branch's insertion its base is one component with the
+    stem's ring: measured whole it reads three times the stem's true area;
+    its ring alone reads within 10 %, and keeps every stem point."""
+    scene, scan = _rubber()
+    pts = scan.points
+    xyz, h, rows = _wood(scene, pts, classes=(STEM, BRANCH))
+    tree = scene.trees[0]
+    first = min(b.position for b in tree.branches)
+    axis = stem_axis(xyz, h, max_height=first + 0.75)
+    s_cut = first + 0.1
+    (sl,) = [s for s in cut_slices(xyz, h, axis, start=s_cut, stop=s_cut, dbh_height=1.3) if s.s == s_cut]
+    labels = pts["classification"][rows[sl.index]]
+    piece = stem_component(sl.xy, components(sl.xy), 0.05)
+    assert (labels[piece] == BRANCH).sum() > 50  # the branch's base is in the stem's piece
+    ring = piece[stem_ring(sl.xy[piece])]
+    assert (labels[ring] == STEM).sum() == (labels[piece] == STEM).sum()
+    assert (labels[ring] == BRANCH).mean() < 0.05
+    true = tree.stem.outline_at(s_cut).area
+    assert vdt.measure_slice(sl.xy[piece], fill_gaps=True).area > 2 * true
+    assert vdt.measure_slice(sl.xy[ring], fill_gaps=True).area == pytest.approx(true, rel=0.1)
+
+
+def test_stem_ring_keeps_a_round_piece_and_what_it_cannot_judge() -> None:
+    rng = np.random.default_rng(1)
+    t = rng.uniform(0, 2 * np.pi, 300)
+    ring = np.c_[0.1 * np.cos(t), 0.1 * np.sin(t)] + rng.normal(0, 0.004, (300, 2))  # 4 mm noise
+    assert len(stem_ring(ring)) == 300
+    assert list(stem_ring(ring[:7])) == list(range(7))  # too few points for a ring
+    line = np.c_[np.linspace(0, 0.2, 20), np.zeros(20)]
+    assert list(stem_ring(line)) == list(range(20))  # nothing to tell ring from branch by
 
 
 def test_components_default_eps_and_simple_clusters() -> None:

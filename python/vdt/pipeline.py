@@ -963,10 +963,17 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
         pieces: list[tuple[str, npt.NDArray[np.intp]]] = []
         if piece is not None:
             in_piece[piece] = True
-            pieces.append(("stem" if branch_id == 0 else "branch", piece))
             if branch_id == 0:
                 c2, rad = slicing.centre_radius(sl.xy[piece]) if fit is None else fit
                 stem_nodes.append((sl.point(c2), rad))
+                if axis_height > cb:
+                    # in the crown, branch bases joined to the ring are cuts of their own, not stem
+                    ring = piece[slicing.stem_ring(sl.xy[piece])]
+                    bases = np.setdiff1d(piece, ring)
+                    piece = ring
+                    pieces += [("cut", bases[g]) for g in slicing.components(sl.xy[bases])
+                               if len(g) >= MIN_COMPONENT_POINTS] if len(bases) else []
+            pieces.insert(0, ("stem" if branch_id == 0 else "branch", piece))
         if branch_id == 0:
             pieces += [("cut", g) for g in (slicing.components(sl.xy) if groups is None else groups)
                        if len(g) >= MIN_COMPONENT_POINTS and not in_piece[g].any()]
