@@ -198,6 +198,9 @@ def test_stem_ring_keeps_a_round_piece_and_what_it_cannot_judge() -> None:
     t = rng.uniform(0, 2 * np.pi, 300)
     ring = np.c_[0.1 * np.cos(t), 0.1 * np.sin(t)] + rng.normal(0, 0.004, (300, 2))  # 4 mm noise
     assert len(stem_ring(ring)) == 300
+    # a noisy scan's ring (points 2 cm off it): its outer noise is stem, not branch
+    noisy = np.c_[0.1 * np.cos(t), 0.1 * np.sin(t)] + rng.normal(0, 0.02, (300, 2))
+    assert len(stem_ring(noisy)) >= 297
     assert list(stem_ring(ring[:7])) == list(range(7))  # too few points for a ring
     line = np.c_[np.linspace(0, 0.2, 20), np.zeros(20)]
     assert list(stem_ring(line)) == list(range(20))  # nothing to tell ring from branch by

@@ -440,10 +440,14 @@ def stem_ring(xy: npt.ArrayLike, *, spread: float = RING_SPREAD, margin: float =
     branch as well. So the ring is found by RANSAC (:func:`vdt.reference.fit_circle`,
     seeded: the same points give the same ring), which follows the most
     points on one circle, and the points within ``radius (1 + spread) +
-    margin`` of its centre are kept. On the three simulated rubber plots
-    this took the stem sections above the crown base that read more than
-    15 % of their true area too large from 20 / 17 / 17 to 14 / 5 / 8 (10 /
-    20 / 5 years).
+    max(margin, 3 sigma)`` of its centre are kept. ``sigma`` is the noise
+    read on the ring's inner side (1.4826 times the median depth of the
+    points inside the circle): branch bases lie outside it, and on a noisy
+    scan (the real ``treeiso/LPine1_demo.laz``, points 1 to 3 cm off their
+    ring) a fixed margin would cut the stem's own outer noise, and its
+    area with it. On the three simulated rubber plots this took the stem
+    sections above the crown base that read more than 15 % of their true
+    area too large from 20 / 17 / 17 to 14 / 7 / 8 (10 / 20 / 5 years).
 
     Where the stem itself is irregular (buttresses, flutes below the crown)
     a circle would cut real wood, so :func:`vdt.pipeline.measure_plot` uses
@@ -451,9 +455,9 @@ def stem_ring(xy: npt.ArrayLike, *, spread: float = RING_SPREAD, margin: float =
 
     Args:
         xy: The piece's points ``(k, 2)`` (m).
-        spread: Fraction of the ring's radius kept beyond it (bark, noise,
-            a stem not quite round).
-        margin: Distance (m) kept beyond that.
+        spread: Fraction of the ring's radius kept beyond it (bark, a stem
+            not quite round).
+        margin: Least distance (m) kept beyond that, for noise.
 
     Returns:
         Sorted indices into ``xy``: all of them when no ring is found (fewer
@@ -482,7 +486,10 @@ def stem_ring(xy: npt.ArrayLike, *, spread: float = RING_SPREAD, margin: float =
         return everything
     if not fit.converged or fit.n_inliers < 5:
         return everything
-    keep = np.flatnonzero(np.linalg.norm(q - np.asarray(fit.centre), axis=1) <= fit.radius * (1 + spread) + margin)
+    d = np.linalg.norm(q - np.asarray(fit.centre), axis=1)
+    inner = fit.radius - d[d < fit.radius]
+    sigma = 1.4826 * float(np.median(inner)) if len(inner) else 0.0
+    keep = np.flatnonzero(d <= fit.radius * (1 + spread) + max(margin, 3.0 * sigma))
     return keep if len(keep) >= 5 else everything
 
 
