@@ -146,17 +146,23 @@ def test_leaning_stem_slice_is_a_circle_where_a_horizontal_cut_is_an_ellipse() -
 # -- components ---------------------------------------------------------------
 
 
-def test_components_of_a_slice_through_a_whorl_put_the_stem_first() -> None:
+def _above_first_branch(offset: float) -> tuple[Slice, np.ndarray, float, Tree]:
+    """The rubber tree's wood slice ``offset`` m above its first branch's
+    insertion: the slice, its points' true classes, its arc length, the tree."""
     scene, scan = _rubber()
     pts = scan.points
     xyz, h, rows = _wood(scene, pts, classes=(STEM, BRANCH))
     tree = scene.trees[0]
     first = min(b.position for b in tree.branches)
     axis = stem_axis(xyz, h, max_height=first + 0.75)
-    # 25 cm above the insertion the branch is cut clear of the stem (closer, it touches it)
-    s_cut = first + 0.25
+    s_cut = first + offset
     (sl,) = [s for s in cut_slices(xyz, h, axis, start=s_cut, stop=s_cut, dbh_height=1.3) if s.s == s_cut]
-    labels = pts["classification"][rows[sl.index]]
+    return sl, pts["classification"][rows[sl.index]], s_cut, tree
+
+
+def test_components_of_a_slice_through_a_whorl_put_the_stem_first() -> None:
+    # 25 cm above the insertion the branch is cut clear of the stem (closer, it touches it)
+    sl, labels, _, _ = _above_first_branch(0.25)
     assert (labels == BRANCH).sum() > 50  # the slab does cut branches
     comps = components(sl.xy)
     assert len(comps) >= 2
@@ -174,15 +180,7 @@ def test_stem_ring_leaves_out_the_branch_base_joined_to_the_stem() -> None:
     """10 cm above a branch's insertion its base is one component with the
     stem's ring: measured whole it reads three times the stem's true area;
     its ring alone reads within 10 %, and keeps every stem point."""
-    scene, scan = _rubber()
-    pts = scan.points
-    xyz, h, rows = _wood(scene, pts, classes=(STEM, BRANCH))
-    tree = scene.trees[0]
-    first = min(b.position for b in tree.branches)
-    axis = stem_axis(xyz, h, max_height=first + 0.75)
-    s_cut = first + 0.1
-    (sl,) = [s for s in cut_slices(xyz, h, axis, start=s_cut, stop=s_cut, dbh_height=1.3) if s.s == s_cut]
-    labels = pts["classification"][rows[sl.index]]
+    sl, labels, s_cut, tree = _above_first_branch(0.1)
     piece = stem_component(sl.xy, components(sl.xy), 0.05)
     assert (labels[piece] == BRANCH).sum() > 50  # the branch's base is in the stem's piece
     ring = piece[stem_ring(sl.xy[piece])]

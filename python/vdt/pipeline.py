@@ -144,7 +144,9 @@ class PlotResult:
             ``height`` (of the axis point above the ground, m),
             ``thickness`` (m), ``is_dbh``, ``kind`` (``"stem"``,
             ``"branch"``, or ``"cut"``: another piece of a stem slice, a
-            branch or twig passing by), ``component`` (0 for the stem or
+            branch or twig passing by, or above the crown base a branch's
+            base joined to the stem's ring and left out of the stem's
+            section, :func:`vdt.slicing.stem_ring`), ``component`` (0 for the stem or
             branch, 1, 2, ... for cuts), ``x, y, z`` (centre of the
             measured cross-section, input coordinates), ``area`` (m²),
             ``perimeter`` (m), ``girth_diameter``, ``area_diameter`` (m),
