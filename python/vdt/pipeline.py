@@ -974,7 +974,7 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
                     bases = np.setdiff1d(piece, ring)
                     piece = ring
                     pieces += [("cut", bases[g]) for g in slicing.components(sl.xy[bases])
-                               if len(g) >= MIN_COMPONENT_POINTS] if len(bases) else []
+                               if len(g) >= MIN_COMPONENT_POINTS]
             pieces.insert(0, ("stem" if branch_id == 0 else "branch", piece))
         if branch_id == 0:
             pieces += [("cut", g) for g in (slicing.components(sl.xy) if groups is None else groups)

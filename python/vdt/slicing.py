@@ -24,8 +24,7 @@ from numpy.polynomial import Polynomial
 from .pointcloud import points_and_heights, positive_lengths, principal_direction, unit_ray
 
 __all__ = ["StemAxis", "Slice", "stem_axis", "cut_slices", "components", "stem_component", "stem_ring", "centre_radius",
-           "axis_points",
-           "axis_and_radii", "top_line", "track", "plane_frame", "piece_at"]
+           "axis_points", "axis_and_radii", "top_line", "track", "plane_frame", "piece_at"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -425,7 +424,8 @@ def stem_component(xy: npt.ArrayLike, groups: list[npt.NDArray[np.intp]], radius
 
 
 #: How far beyond the stem's circle :func:`stem_ring` keeps points: its
-#: radius times ``1 + RING_SPREAD``, plus :data:`RING_MARGIN` metres.
+#: radius times ``1 + RING_SPREAD``, plus :data:`RING_MARGIN` metres or three
+#: times the noise read on the ring's inner side, whichever is more.
 RING_SPREAD = 0.2
 RING_MARGIN = 0.01
 
@@ -482,8 +482,8 @@ def stem_ring(xy: npt.ArrayLike, *, spread: float = RING_SPREAD, margin: float =
         return everything
     try:
         fit = fit_circle(q, method="ransac")
-    except ValueError:  # collinear or on one spot: nothing to tell ring from branch by
-        return everything
+    except (ValueError, RuntimeError, np.linalg.LinAlgError):
+        return everything  # collinear or on one spot: nothing to tell ring from branch by
     if not fit.converged or fit.n_inliers < 5:
         return everything
     d = np.linalg.norm(q - np.asarray(fit.centre), axis=1)
