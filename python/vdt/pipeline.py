@@ -970,6 +970,8 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
                 stem_nodes.append((sl.point(c2), rad))
                 if axis_height > cb:
                     # in the crown, branch bases joined to the ring are cuts of their own, not stem
+                    # (the node above stays the whole piece's: refitted on the ring, it moved the
+                    # branch seeds, and the 10-year crowns lost N-S widths, see benches/RESULTS.md)
                     ring = piece[slicing.stem_ring(sl.xy[piece])]
                     bases = np.setdiff1d(piece, ring)
                     piece = ring
