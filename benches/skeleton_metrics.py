@@ -10,7 +10,9 @@ true one) is compared with its truth:
   mean absolute error;
 - first-order branches: the share of true branches found, of those the
   count and share with length within 20 % and included angle within 5
-  degrees (targets 80 %, and the two tolerances); the share of traced branches that
+  degrees (targets 80 %, and the two tolerances), and their base diameters
+  (the tape's, where the branch leaves the stem) against the truth's base
+  section: RMSE and the share within 20 %; the share of traced branches that
   are true ones, and the mean error of the number of branches per tree
   (Table 2's count). A traced branch is the true branch that most of the
   scanned points in its slices come from (the simulator labels each point
@@ -64,7 +66,8 @@ PLOTS = (("rubber-5y", 0), ("rubber-10y", 1), ("rubber-20y", 2))
 
 HEAD = ("| plot | trees found | height within 0.2 m (MAE) | N-S width within 0.3 m (MAE) | "
         "E-W width within 0.3 m (MAE) | tilt within 1 deg (MAE) | branches found | length within 20 % | "
-        "angle within 5 deg | traced that are true | branch count error | stem volume / truth | "
+        "angle within 5 deg | base diameter RMSE (cm), within 20 % | traced that are true | branch count error | "
+        "stem volume / truth | "
         "stem top within 0.5 m (median shortfall) | the same from the true points: height / N-S / E-W (MAE) | time (s) |")
 
 
@@ -150,7 +153,8 @@ def evaluate(preset: str, seed: int, draw: int = 0, scanned: tuple[Any, Any] | N
     t0 = time.perf_counter()
     res = vdt.measure_plot(scan, progress=False, branch_step=0.25, seed=draw)
     raw: dict[str, list[float]] = {k: [] for k in ("height", "crown_width_ns", "crown_width_ew", "tilt", "volume",
-                                                   "stem_top", "count_error", "length_ok", "angle_ok",
+                                                   "stem_top", "count_error", "length_ok", "angle_ok", "base_error",
+                                                   "base_error_cm",
                                                    "height_true_points", "crown_width_ns_true_points",
                                                    "crown_width_ew_true_points")}
     raw.update(time=[time.perf_counter() - t0], n_true_trees=[len(scan.truth.trees)], found=[0], n_true_b=[0],
@@ -198,6 +202,8 @@ def evaluate(preset: str, seed: int, draw: int = 0, scanned: tuple[Any, Any] | N
             raw["n_found_b"][0] += 1
             raw["length_ok"].append(abs(fb.loc[j, "length"] / tb.loc[i, "length"] - 1) <= 0.2)
             raw["angle_ok"].append(abs(fb.loc[j, "included_angle"] - tb.loc[i, "included_angle"]) <= 5.0)
+            raw["base_error"].append(fb.loc[j, "base_diameter"] / tb.loc[i, "area_diameter"] - 1.0)
+            raw["base_error_cm"].append(100.0 * (fb.loc[j, "base_diameter"] - tb.loc[i, "area_diameter"]))
     return raw
 
 
@@ -219,12 +225,15 @@ def row(label: str, raw: dict[str, list[float]]) -> str:
     pct = lambda a, b: f"{a / b:.0%}" if b else "--"  # noqa: E731
     short = np.array(raw["stem_top"])
     top = f"{np.mean(np.abs(short) <= 0.5):.0%} ({np.median(short):.2f})" if len(short) else "--"
+    rel, cm = np.array(raw["base_error"], dtype=float), np.array(raw["base_error_cm"], dtype=float)
+    ok = np.isfinite(rel)
+    base = f"{np.sqrt(np.mean(np.square(cm[ok]))):.2f}, {np.mean(np.abs(rel[ok]) <= 0.2):.0%}" if ok.any() else "--"
     found, n_true = sum(raw["found"]), sum(raw["n_true_trees"])
     n_found_b, n_true_b, n_ours_b = sum(raw["n_found_b"]), sum(raw["n_true_b"]), sum(raw["n_ours_b"])
     return (f"| {label} | {found}/{n_true} | {cell('height', 0.2)} | {cell('crown_width_ns', 0.3)} | "
             f"{cell('crown_width_ew', 0.3)} | {cell('tilt', 1.0)} | {n_found_b}/{n_true_b} ({pct(n_found_b, n_true_b)}) | "
             f"{sum(raw['length_ok'])} ({pct(sum(raw['length_ok']), n_found_b)}) | "
-            f"{sum(raw['angle_ok'])} ({pct(sum(raw['angle_ok']), n_found_b)}) | "
+            f"{sum(raw['angle_ok'])} ({pct(sum(raw['angle_ok']), n_found_b)}) | {base} | "
             f"{pct(n_found_b, n_ours_b)} | {np.mean(raw['count_error']):.1f} (mean) | "
             f"{np.median(raw['volume']):.2f} (median) | {top} | {cell('height_true_points', 0.2)} / "
             f"{cell('crown_width_ns_true_points', 0.3)} / {cell('crown_width_ew_true_points', 0.3)} | "

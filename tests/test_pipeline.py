@@ -656,3 +656,22 @@ def test_a_stump_left_out_does_not_take_the_traced_trees_branches(branched_tree)
         assert b[k] == pytest.approx(a[k], abs=0.02), k
     n = len(cloud.xyz)
     assert np.array_equal(with_stump.labels["tree_id"][:n] > 0, alone.labels["tree_id"] > 0)
+
+
+def test_a_branch_base_is_not_read_wider_than_its_stem() -> None:
+    """A branch's first section cut within centimetres of the bark holds
+    stem too: the base diameter passes over it to the first section no
+    wider than the stem where the branch leaves it."""
+    sections = pd.DataFrame({
+        "tree_id": [1, 1, 1, 1, 1, 1],
+        "branch_id": [0, 0, 1, 1, 1, 2],
+        "kind": ["stem", "stem", "branch", "branch", "branch", "branch"],
+        "s": [4.5, 5.0, 0.18, 0.43, 0.68, 0.2],
+        "z": [4.5, 5.0, 5.1, 5.3, 5.5, 4.6],
+        "girth_diameter": [0.15, 0.14, 0.21, 0.085, 0.08, 0.05],
+        "closed": [True, True, True, True, True, True],
+    })
+    rows = [{"tree_id": 1, "branch_id": k, "origin": np.array([0.0, 0.0, z]), "direction": np.array([0.6, 0.0, 0.8]),
+             "included_angle": 37.0, "length": 2.0, "n_sections": 3} for k, z in ((1, 4.9), (2, 4.5))]
+    table = pipeline._branches_table(rows, sections, np.zeros(3))
+    assert table["base_diameter"].tolist() == [0.085, 0.05]

@@ -174,7 +174,7 @@ class PlotResult:
         branches: One row per traced first-order branch: ``tree_id``,
             ``branch_id``, ``x, y, z`` (where its axis meets the stem's),
             ``dx, dy, dz`` (its unit direction there), ``base_diameter`` (the
-            tape at its first section, m), ``length`` (along its axis from
+            tape at its first section no wider than the stem there, m), ``length`` (along its axis from
             the stem axis to a half step past its last section, m),
             ``included_angle`` (degrees between stem and branch),
             ``n_sections``.
@@ -1126,11 +1126,25 @@ _BRANCH_COLUMNS = ["tree_id", "branch_id", "x", "y", "z", "dx", "dy", "dz", "bas
 
 
 def _branches_table(rows: list[dict[str, Any]], sections: pd.DataFrame, offset: FloatArray) -> pd.DataFrame:
-    out = []
+    """The traced branches' rows. A branch's base diameter is its first
+    closed section's, passing over first sections wider than the stem
+    where the branch leaves it: cut within a few centimetres of the bark,
+    such a slice holds stem too (on the simulated 10-year plot one read
+    21 cm for an 8 cm branch off a 14 cm stem)."""
+    out: list[dict[str, Any]] = []
+    if not rows:
+        return pd.DataFrame(out, columns=_BRANCH_COLUMNS)
+    closed = sections[sections["closed"]]
+    stems = closed[closed["kind"] == "stem"]
     for b in rows:
-        sec = sections[(sections.tree_id == b["tree_id"]) & (sections.branch_id == b["branch_id"]) & sections.closed]
-        base = float(sec.sort_values("s")["girth_diameter"].iloc[0]) if len(sec) else np.nan
         o = b["origin"] + offset
+        sec = closed[(closed.tree_id == b["tree_id"]) & (closed.branch_id == b["branch_id"])].sort_values("s")
+        d = sec["girth_diameter"].to_numpy()
+        stem = stems[stems.tree_id == b["tree_id"]]
+        if len(stem) and len(d):
+            widest = float(stem["girth_diameter"].iloc[int(np.abs(stem["z"].to_numpy() - o[2]).argmin())])
+            d = d[d <= widest] if (d <= widest).any() else d
+        base = float(d[0]) if len(d) else np.nan
         out.append({"tree_id": b["tree_id"], "branch_id": b["branch_id"], "x": o[0], "y": o[1], "z": o[2],
                     "dx": b["direction"][0], "dy": b["direction"][1], "dz": b["direction"][2],
                     "base_diameter": base, "length": b["length"], "included_angle": b["included_angle"],
