@@ -137,7 +137,7 @@ def match_branches(true_branches: Any, tree_id: int, points: list[np.ndarray], o
     return out
 
 
-def evaluate(preset: str, seed: int, draw: int = 0, scanned: tuple[Any, Any] | None = None) -> dict[str, list[float]]:
+def evaluate(preset: str, seed: int, draw: int = 0, scanned: tuple[Any, Any] | None = None) -> dict[str, list[Any]]:
     """One simulated plot measured (with ``measure_plot(seed=draw)``) and
     compared with its truth: the raw per-tree errors and branch counts, to
     be pooled over plots by :func:`row`. ``scanned``: the plot's scene and
@@ -152,9 +152,8 @@ def evaluate(preset: str, seed: int, draw: int = 0, scanned: tuple[Any, Any] | N
     scene, scan = scanned
     t0 = time.perf_counter()
     res = vdt.measure_plot(scan, progress=False, branch_step=0.25, seed=draw)
-    raw: dict[str, list[float]] = {k: [] for k in ("height", "crown_width_ns", "crown_width_ew", "tilt", "volume",
-                                                   "stem_top", "count_error", "length_ok", "angle_ok", "base_error",
-                                                   "base_error_cm",
+    raw: dict[str, list[Any]] = {k: [] for k in ("height", "crown_width_ns", "crown_width_ew", "tilt", "volume",
+                                                   "stem_top", "count_error", "length_ok", "angle_ok", "base",
                                                    "height_true_points", "crown_width_ns_true_points",
                                                    "crown_width_ew_true_points")}
     raw.update(time=[time.perf_counter() - t0], n_true_trees=[len(scan.truth.trees)], found=[0], n_true_b=[0],
@@ -202,21 +201,20 @@ def evaluate(preset: str, seed: int, draw: int = 0, scanned: tuple[Any, Any] | N
             raw["n_found_b"][0] += 1
             raw["length_ok"].append(abs(fb.loc[j, "length"] / tb.loc[i, "length"] - 1) <= 0.2)
             raw["angle_ok"].append(abs(fb.loc[j, "included_angle"] - tb.loc[i, "included_angle"]) <= 5.0)
-            raw["base_error"].append(fb.loc[j, "base_diameter"] / tb.loc[i, "area_diameter"] - 1.0)
-            raw["base_error_cm"].append(100.0 * (fb.loc[j, "base_diameter"] - tb.loc[i, "area_diameter"]))
+            raw["base"].append((fb.loc[j, "base_diameter"], tb.loc[i, "area_diameter"]))  # measured, true (m)
     return raw
 
 
-def pool(runs: list[dict[str, list[float]]]) -> dict[str, list[float]]:
+def pool(runs: list[dict[str, list[Any]]]) -> dict[str, list[Any]]:
     """The raw lists of several plots joined (counts summed)."""
-    out: dict[str, list[float]] = {}
+    out: dict[str, list[Any]] = {}
     for r in runs:
         for k, v in r.items():
             out.setdefault(k, []).extend(v)
     return out
 
 
-def row(label: str, raw: dict[str, list[float]]) -> str:
+def row(label: str, raw: dict[str, list[Any]]) -> str:
     """One table row from raw (possibly pooled) results."""
     def cell(k: str, tol: float) -> str:
         e = np.array(raw[k])
@@ -225,9 +223,10 @@ def row(label: str, raw: dict[str, list[float]]) -> str:
     pct = lambda a, b: f"{a / b:.0%}" if b else "--"  # noqa: E731
     short = np.array(raw["stem_top"])
     top = f"{np.mean(np.abs(short) <= 0.5):.0%} ({np.median(short):.2f})" if len(short) else "--"
-    rel, cm = np.array(raw["base_error"], dtype=float), np.array(raw["base_error_cm"], dtype=float)
-    ok = np.isfinite(rel)
-    base = f"{np.sqrt(np.mean(np.square(cm[ok]))):.2f}, {np.mean(np.abs(rel[ok]) <= 0.2):.0%}" if ok.any() else "--"
+    got, true = np.array(raw["base"], dtype=float).reshape(-1, 2).T
+    ok = np.isfinite(got)
+    base = (f"{100 * np.sqrt(np.mean((got[ok] - true[ok]) ** 2)):.2f}, {np.mean(np.abs(got[ok] / true[ok] - 1) <= 0.2):.0%}"
+            if ok.any() else "--")
     found, n_true = sum(raw["found"]), sum(raw["n_true_trees"])
     n_found_b, n_true_b, n_ours_b = sum(raw["n_found_b"]), sum(raw["n_true_b"]), sum(raw["n_ours_b"])
     return (f"| {label} | {found}/{n_true} | {cell('height', 0.2)} | {cell('crown_width_ns', 0.3)} | "

@@ -965,6 +965,7 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
         pieces: list[tuple[str, npt.NDArray[np.intp]]] = []
         if piece is not None:
             in_piece[piece] = True
+            bases = piece[:0]
             if branch_id == 0:
                 c2, rad = slicing.centre_radius(sl.xy[piece]) if fit is None else fit
                 stem_nodes.append((sl.point(c2), rad))
@@ -973,11 +974,9 @@ def _slice_tree(stem: Stem, idx: npt.NDArray[np.intp], xyz: FloatArray, height: 
                     # (the node above stays the whole piece's: refitted on the ring, it moved the
                     # branch seeds, and the 10-year crowns lost N-S widths, see benches/RESULTS.md)
                     ring = piece[slicing.stem_ring(sl.xy[piece])]
-                    bases = np.setdiff1d(piece, ring)
-                    piece = ring
-                    pieces += [("cut", bases[g]) for g in slicing.components(sl.xy[bases])
-                               if len(g) >= MIN_COMPONENT_POINTS]
-            pieces.insert(0, ("stem" if branch_id == 0 else "branch", piece))
+                    piece, bases = ring, np.setdiff1d(piece, ring)
+            pieces.append(("stem" if branch_id == 0 else "branch", piece))
+            pieces += [("cut", bases[g]) for g in slicing.components(sl.xy[bases]) if len(g) >= MIN_COMPONENT_POINTS]
         if branch_id == 0:
             pieces += [("cut", g) for g in (slicing.components(sl.xy) if groups is None else groups)
                        if len(g) >= MIN_COMPONENT_POINTS and not in_piece[g].any()]
@@ -1135,12 +1134,12 @@ def _branches_table(rows: list[dict[str, Any]], sections: pd.DataFrame, offset: 
     if not rows:
         return pd.DataFrame(out, columns=_BRANCH_COLUMNS)
     closed = sections[sections["closed"]]
-    stems = closed[closed["kind"] == "stem"]
+    pieces = {key: g.sort_values("s") for key, g in closed.groupby(["tree_id", "branch_id"])}
+    no_sections = closed.iloc[:0]
     for b in rows:
         o = b["origin"] + offset
-        sec = closed[(closed.tree_id == b["tree_id"]) & (closed.branch_id == b["branch_id"])].sort_values("s")
-        d = sec["girth_diameter"].to_numpy()
-        stem = stems[stems.tree_id == b["tree_id"]]
+        d = pieces.get((b["tree_id"], b["branch_id"]), no_sections)["girth_diameter"].to_numpy()
+        stem = pieces.get((b["tree_id"], 0), no_sections)
         if len(stem) and len(d):
             widest = float(stem["girth_diameter"].iloc[int(np.abs(stem["z"].to_numpy() - o[2]).argmin())])
             d = d[d <= widest] if (d <= widest).any() else d
