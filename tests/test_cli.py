@@ -42,3 +42,11 @@ def test_demo_measures_a_simulated_plot_and_compares_with_truth(tmp_path, capsys
     assert trees["included_angle_mean"].dropna().between(25, 55).all()  # the truth's: 38 to 43 degrees
     assert (tmp_path / "demo-plot.png").stat().st_size > 20_000
     assert (tmp_path / "run.json").exists() and (tmp_path / "sections.csv").exists()
+
+
+def test_python_dash_m_vdt_runs_the_command_line():
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "vdt", "--version"], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().startswith("vdt ")

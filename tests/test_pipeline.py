@@ -675,3 +675,21 @@ def test_a_branch_base_is_not_read_wider_than_its_stem() -> None:
              "included_angle": 37.0, "length": 2.0, "n_sections": 3} for k, z in ((1, 4.9), (2, 4.5))]
     table = pipeline._branches_table(rows, sections, np.zeros(3))
     assert table["base_diameter"].tolist() == [0.085, 0.05]
+
+
+def test_an_array_of_points_is_measured_as_its_cloud_and_left_unchanged(scan):
+    xyz = np.asarray(scan.points.xyz)[::4].copy()
+    before = xyz.copy()
+    a = vdt.measure_plot(xyz, progress=False, method="limit", noise="denoise")
+    b = vdt.measure_plot(vdt.PointCloud(xyz), progress=False, method="limit", noise="denoise")
+    assert len(a.trees) >= 3  # the fixture's four stems, a quarter of their points
+    pd.testing.assert_frame_equal(a.trees, b.trees)
+    assert np.array_equal(xyz, before)  # the pipeline shifts its own copy, not the caller's array
+    with pytest.raises(ValueError, match=r"shape \(n, 3\).*\(10, 2\)"):
+        vdt.measure_plot(np.zeros((10, 2)))
+
+
+def test_a_cloud_of_a_few_points_is_named_too_few():
+    pts = np.random.default_rng(2).uniform(0, 5, (12, 3))
+    with pytest.raises(ValueError, match="12 points, too few"):
+        vdt.measure_plot(pts)

@@ -94,6 +94,13 @@ MIN_SLICE_POINTS = 40
 #: the cloud cuts off stands lower (on the real MLS_Clip: 2.6 m with a DBH
 #: of 0.59 m). Only a note: the tree keeps its measurements.
 MIN_SLENDERNESS = 10.0
+
+#: Fewest points :func:`measure_plot` takes: a cloud with fewer holds no
+#: stem slice of :data:`MIN_SLICE_POINTS` beside the ground round it (and
+#: the noise filter asks each point for 8 neighbours), so it is a wrong or
+#: truncated file rather than a plot with no trees.
+MIN_PLOT_POINTS = 100
+
 #: A DBH that differs from the median of the stem's other closed sections
 #: within :data:`DBH_AROUND` (m, along the stem) of breast height by more
 #: than this share is noted: a swelling, a branch or clutter at breast
@@ -305,7 +312,13 @@ def _load(source: Any) -> tuple[PointCloud, bool]:
     points = getattr(source, "points", None)
     if isinstance(points, PointCloud):  # a simulator ScanResult
         return points, False
-    raise TypeError(f"source must be a file path, a vdt.PointCloud or a simulated scan, got {type(source).__name__}")
+    if isinstance(source, (np.ndarray, list, tuple)):  # coordinates from a notebook
+        xyz = np.array(source, dtype=float)  # a copy: the caller's array stays as it was
+        if xyz.ndim != 2 or xyz.shape[1] != 3:
+            raise ValueError(f"points given as an array must have shape (n, 3), x y z in metres; got shape {xyz.shape}")
+        return PointCloud(xyz), True
+    raise TypeError("source must be a file path, an (n, 3) array of x y z (m), a vdt.PointCloud or a simulated "
+                    f"scan, got {type(source).__name__}")
 
 
 class _TreeFailure(Exception):
@@ -362,7 +375,7 @@ def _measure(xys: list[FloatArray], *, retries: int = 2, **options: Any) -> tupl
 
 
 def measure_plot(
-    source: str | os.PathLike[str] | PointCloud | Any,
+    source: str | os.PathLike[str] | npt.ArrayLike | PointCloud | Any,
     *,
     step: float = 0.5,
     thickness: float = 0.05,
@@ -396,7 +409,8 @@ def measure_plot(
     measured by the tape, all in one parallel call.
 
     Args:
-        source: A LAS/LAZ/PLY/text/NPY path (:func:`vdt.read`), a
+        source: A LAS/LAZ/PLY/text/NPY path (:func:`vdt.read`), an
+            ``(n, 3)`` array of x, y, z (copied, not changed), a
             :class:`vdt.PointCloud`, or a simulated scan
             (:meth:`vdt.synthetic.Scene.scan`). Metres.
         step: Spacing of the slices along the stem (m).
@@ -515,6 +529,10 @@ def measure_plot(
     if not np.isfinite(cloud.xyz).all():
         bad = int((~np.isfinite(cloud.xyz)).any(axis=1).sum())
         raise ValueError(f"{bad} points have NaN or inf coordinates; remove them before measuring")
+    if len(cloud) < MIN_PLOT_POINTS:
+        raise ValueError(f"the point cloud has {len(cloud)} points, too few to measure a tree from: a plot scan has "
+                         f"thousands to millions, and under {MIN_PLOT_POINTS} hold no stem slice to measure. Is it the "
+                         "whole file?")
     n_input = len(cloud)
     offset = np.floor(cloud.xyz.min(axis=0))
     if owned:
