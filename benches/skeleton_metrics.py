@@ -7,7 +7,8 @@ true one) is compared with its truth:
 
 - height (target within 0.2 m), crown widths N-S and E-W (within 0.3 m),
   stem tilt (within 1 degree): the share of trees within the target and the
-  mean absolute error;
+  mean absolute error; and for height and widths the mean signed error
+  (measured less true), which says whether the errors lean one way;
 - first-order branches: the share of true branches found, of those the
   count and share with length within 20 % and included angle within 5
   degrees (targets 80 %, and the two tolerances), and their base diameters
@@ -68,7 +69,7 @@ HEAD = ("| plot | trees found | height within 0.2 m (MAE) | N-S width within 0.3
         "E-W width within 0.3 m (MAE) | tilt within 1 deg (MAE) | branches found | length within 20 % | "
         "angle within 5 deg | base diameter RMSE (cm), within 20 % | traced that are true | branch count error | "
         "stem volume / truth | "
-        "stem top within 0.5 m (median shortfall) | the same from the true points: height / N-S / E-W (MAE) | time (s) |")
+        "mean signed error (m): height / N-S / E-W | stem top within 0.5 m (median shortfall) | the same from the true points: height / N-S / E-W (MAE) | time (s) |")
 
 
 def point_labels(scene: Any, scan: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -153,7 +154,7 @@ def evaluate(preset: str, seed: int, draw: int = 0, scanned: tuple[Any, Any] | N
     t0 = time.perf_counter()
     res = vdt.measure_plot(scan, progress=False, branch_step=0.25, seed=draw)
     raw: dict[str, list[Any]] = {k: [] for k in ("height", "crown_width_ns", "crown_width_ew", "tilt", "volume",
-                                                   "stem_top", "count_error", "length_ok", "angle_ok", "base",
+                                                   "stem_top", "count_error", "length_ok", "angle_ok", "base", "signed",
                                                    "height_true_points", "crown_width_ns_true_points",
                                                    "crown_width_ew_true_points")}
     raw.update(time=[time.perf_counter() - t0], n_true_trees=[len(scan.truth.trees)], found=[0], n_true_b=[0],
@@ -173,6 +174,9 @@ def evaluate(preset: str, seed: int, draw: int = 0, scanned: tuple[Any, Any] | N
         got = t.loc[d.idxmin()]
         for k in ("height", "crown_width_ns", "crown_width_ew", "tilt"):
             raw[k].append(abs(float(got[k]) - float(tr[k])))
+        # measured less true: whether the errors lean one way (crowns read
+        # narrow where a neighbour took their branches' far ends)
+        raw["signed"].append(tuple(float(got[k]) - float(tr[k]) for k in ("height", "crown_width_ns", "crown_width_ew")))
         # the same crown metrics from the tree's true points (above the crown
         # base measured, heights from its stem base): what a perfect
         # segmentation would give, so the table tells the segmentation's
@@ -227,6 +231,8 @@ def row(label: str, raw: dict[str, list[Any]]) -> str:
     ok = np.isfinite(got)
     base = (f"{100 * np.sqrt(np.mean((got[ok] - true[ok]) ** 2)):.2f}, {np.mean(np.abs(got[ok] / true[ok] - 1) <= 0.2):.0%}"
             if ok.any() else "--")
+    signed = np.array(raw["signed"], dtype=float).reshape(-1, 3)
+    bias = " / ".join(f"{v:+.2f}" for v in np.nanmean(signed, axis=0)) if len(signed) else "--"
     found, n_true = sum(raw["found"]), sum(raw["n_true_trees"])
     n_found_b, n_true_b, n_ours_b = sum(raw["n_found_b"]), sum(raw["n_true_b"]), sum(raw["n_ours_b"])
     return (f"| {label} | {found}/{n_true} | {cell('height', 0.2)} | {cell('crown_width_ns', 0.3)} | "
@@ -234,7 +240,7 @@ def row(label: str, raw: dict[str, list[Any]]) -> str:
             f"{sum(raw['length_ok'])} ({pct(sum(raw['length_ok']), n_found_b)}) | "
             f"{sum(raw['angle_ok'])} ({pct(sum(raw['angle_ok']), n_found_b)}) | {base} | "
             f"{pct(n_found_b, n_ours_b)} | {np.mean(raw['count_error']):.1f} (mean) | "
-            f"{np.median(raw['volume']):.2f} (median) | {top} | {cell('height_true_points', 0.2)} / "
+            f"{np.median(raw['volume']):.2f} (median) | {bias} | {top} | {cell('height_true_points', 0.2)} / "
             f"{cell('crown_width_ns_true_points', 0.3)} / {cell('crown_width_ew_true_points', 0.3)} | "
             f"{sum(raw['time']):.0f} |")
 

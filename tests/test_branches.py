@@ -920,3 +920,31 @@ def test_branches_docstring_examples_run() -> None:
 
     failed, tried = doctest.testmod(branches, raise_on_error=False, verbose=False)
     assert tried >= 1 and failed == 0
+
+
+def test_a_branch_track_is_held_to_its_line_past_a_leaf_clump_beside_its_hidden_part():
+    """A 2.2 m branch, 4 cm thick, hidden by leaves 1.25 to 1.5 m out, where
+    a clump of its leaves hangs 8.5 cm to its side: let to turn (``max_offset``
+    unbounded, as the crowns' pass is) the track takes the clump and stops
+    there; held to its line it passes over that slab and reads the whole
+    length."""
+    rng = np.random.default_rng(0)
+    t, z = rng.uniform(0, 2 * np.pi, 40000), rng.uniform(0, 6, 40000)
+    stem = np.c_[0.15 * np.cos(t), 0.15 * np.sin(t), z]
+    d = np.array([1.0, 0.0, 1.0]) / np.sqrt(2)
+    a, s = rng.uniform(0, 2 * np.pi, 12000), rng.uniform(0, 2.2, 12000)
+    keep = (s < 1.25) | (s > 1.5)
+    a, s = a[keep], s[keep]
+    branch = np.outer(s, d) + 0.02 * np.c_[np.cos(a) * d[2], np.sin(a), -np.cos(a) * d[0]] + [0, 0, 3]
+    clump = rng.normal(0, 0.012, (150, 3)) + [0, 0, 3] + 1.31 * d + [0, 0.085, 0]
+    pts = np.vstack([stem, branch, clump])
+    in_clump = np.r_[np.zeros(len(stem) + len(branch), bool), np.ones(len(clump), bool)]
+    centres = np.c_[np.zeros(11), np.zeros(11), np.arange(0.5, 6, 0.5)]
+    args = (pts, np.ones(len(pts), bool), centres, np.full(11, 0.15))
+    (held,) = branches.trace_branches(*args, z_min=2.0)
+    (turned,) = branches.trace_branches(*args, z_min=2.0, max_offset=np.inf)
+    assert held.length == pytest.approx(2.2, abs=0.1)
+    assert not any(in_clump[sl.index[pc]].any() for sl, pc in held.slices)
+    assert np.abs(held.axis[:, 1]).max() < 0.01  # on the branch's line throughout
+    assert any(in_clump[sl.index[pc]].any() for sl, pc in turned.slices)
+    assert turned.length < 1.6

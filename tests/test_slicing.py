@@ -366,6 +366,33 @@ def test_track_skips_a_fragment_narrower_than_max_shrink_allows() -> None:
     assert all(vdt.slicing.centre_radius(sl.xy[pc])[1] == pytest.approx(0.1, abs=0.01) for sl, pc in strict)
 
 
+def test_track_passes_over_a_leaf_clump_beside_a_branch_that_jumps_more_than_max_offset() -> None:
+    """A 3 cm branch along x, hidden by leaves from 1.15 to 1.4 m, where a
+    clump of its leaves hangs 12 cm to its side: the plain track takes the
+    clump, turns off the branch and stops; one held to 2 radii + 3 cm of
+    its line counts that slab a miss and follows the branch to its end."""
+    from vdt.slicing import track
+
+    rng = np.random.default_rng(21)
+    d = np.array([1.0, 0.0, 0.0])
+    branch = tube([0.0, 0.0, 0.0], d, 0.015, 2.5, 25000, rng)
+    branch = branch[(branch[:, 0] < 1.15) | (branch[:, 0] > 1.4)]
+    clump = rng.normal([1.25, 0.085, 0.0], 0.015, (150, 3))
+    pts = np.vstack([branch, clump])
+    is_clump = np.r_[np.zeros(len(branch), bool), np.ones(len(clump), bool)]
+
+    plain = track(pts, [0.0, 0.0, 0.0], d, 0.015, step=0.25, thickness=0.05, max_growth=3.0, max_misses=3)
+    held = track(pts, [0.0, 0.0, 0.0], d, 0.015, step=0.25, thickness=0.05, max_growth=3.0, max_misses=3,
+                 max_offset=2.0)
+    assert any(is_clump[sl.index[pc]].any() for sl, pc in plain)
+    assert max(sl.s for sl, _ in plain) < 2.0
+    assert not any(is_clump[sl.index[pc]].any() for sl, pc in held)
+    assert max(sl.s for sl, _ in held) == pytest.approx(2.5, abs=0.01)
+    assert 1.25 not in [round(sl.s, 2) for sl, _ in held]  # the clump's slab, a miss
+    for sl, pc in held:
+        assert abs(sl.point(vdt.slicing.centre_radius(sl.xy[pc])[0])[1]) < 0.01  # on the branch's axis
+
+
 def test_track_stops_where_a_stem_would_thicken_upwards_more_than_max_widening() -> None:
     """A 10 cm stem to 2.25 m whose line then runs into something widening by
     a sixth every half metre (a neighbour's crown round its thin top): each

@@ -767,8 +767,29 @@ def _branch_cap(radius: float) -> float:
 STEM_RADIUS_CAP = 1.25
 
 
-def _track_branch(kd: Any, seed: BranchSeed, step: float, thickness: float,
-                  stem_radius: float = np.inf) -> tuple[list[tuple[Slice, npt.NDArray[np.intp]]], float]:
+#: Farthest (in its radii, + :data:`vdt.slicing.OFFSET_MARGIN`) a branch
+#: track's next piece may lie off the axis carried on, straight or bending
+#: as it bent (:func:`_track_branch`, :func:`vdt.slicing.track`'s
+#: ``max_offset``). Past a branch's last clear ring the slab's nearest piece
+#: is often a clump of its leaves beside the wood; a track that takes it
+#: turns off the branch and stops (on a simulated 10-year plot, each of the
+#: 11 found branches read over 20 % short has its wood going on past its
+#: last ring, 9 with no gap over 10 cm, and for 10 the track's last one or
+#: two pieces lie 4 to 29 cm off that wood, on leaves or a twig). On two simulated
+#: 10-year plots the pieces on the branch's own wood lie a median 1.5 cm
+#: off that axis (95 % within 5.3 cm), those off it 5.2 cm (a tenth past
+#: 11.5 cm): 3 of 492 on the wood and 25 of 129 off it are more than 2
+#: radii + 3 cm out. Replayed on nine plots (``benches/branch_replay.py``,
+#: three per age), lengths within 20 % of the truth 162 / 201 / 144 ->
+#: 168 / 205 / 138 of the found branches (5 / 10 / 20 years), found 201 /
+#: 253 / 222 -> 203 / 253 / 219. The 20-year lengths lost were right by
+#: luck: looked at, their tracks had run off the branch onto leaves and
+#: twigs in line with it, which now stop them.
+BRANCH_MAX_OFFSET = 2.0
+
+
+def _track_branch(kd: Any, seed: BranchSeed, step: float, thickness: float, stem_radius: float = np.inf,
+                  max_offset: float = BRANCH_MAX_OFFSET) -> tuple[list[tuple[Slice, npt.NDArray[np.intp]]], float]:
     """One branch followed outwards from its seed (:func:`~vdt.slicing.track`), tried
     again, more leniently, where the track dies within three slices.
 
@@ -799,7 +820,8 @@ def _track_branch(kd: Any, seed: BranchSeed, step: float, thickness: float,
     lenient = 2.0 * seed.radius + 0.02
     for cap, th in ((_branch_cap(seed.radius), thickness), (lenient, thickness), (lenient, 2.0 * thickness)):
         tracked = track(kd, start, seed.direction, seed.radius, step=step, thickness=th, s0=seed.s0 - step,
-                        max_growth=3.0, max_misses=3, max_radius=min(cap, STEM_RADIUS_CAP * stem_radius))
+                        max_growth=3.0, max_misses=3, max_radius=min(cap, STEM_RADIUS_CAP * stem_radius),
+                        max_offset=max_offset)
         # a twig, a leaf cluster or a stub is not a first-order branch: those
         # are a metre long and more, so three slices at least
         if len(tracked) >= 3:
@@ -870,6 +892,7 @@ def trace_branches(
     kd: Any = None,
     seed: int = 0,
     through: Any = None,
+    max_offset: float = BRANCH_MAX_OFFSET,
 ) -> list[TracedBranch]:
     """Finds the first-order branches of one tree and follows each outwards.
 
@@ -913,6 +936,13 @@ def trace_branches(
             age, crown widths within 0.3 m 10-year N-S 79 -> 80 %, E-W
             71 -> 73 %, 20-year E-W 63 -> 64 % (mean errors 0.24 -> 0.20
             and 0.49 -> 0.44 m), one 5-year N-S width lost.
+        max_offset: Farthest a track's next piece may lie off its axis
+            carried on, in radii (+ :data:`vdt.slicing.OFFSET_MARGIN`), before
+            it counts as a miss (:data:`BRANCH_MAX_OFFSET`); ``np.inf`` lets
+            a track turn into the leaf clump beside a branch's thin end,
+            mostly the branch's own leaves, as :func:`vdt.measure_plot`
+            does where the tracks are to reach the crown rather than
+            measure the branch.
 
     Returns:
         One :class:`TracedBranch` per branch, lowest seed first.
@@ -963,7 +993,7 @@ def trace_branches(
     for found in branch_seeds(pw, centres, radii, z_min=z_min, seed=seed):
         found = _on_its_rings(kd, found, thickness, centres, radii)
         tracked, th = _track_branch(kd, found, step, thickness,
-                                    float(np.interp(found.origin[2], centres[:, 2], radii)))
+                                    float(np.interp(found.origin[2], centres[:, 2], radii)), max_offset)
         # a track cut short where the tree's points stop goes on through the plot's
         further = _on_from(through, tracked, step, thickness) if through is not None and len(tracked) < 3 else []
         if len(tracked) + len(further) < 3:

@@ -912,9 +912,16 @@ def _trace_branches(p: FloatArray, kd: cKDTree, wood: npt.NDArray[np.intp], stem
     centres = np.array([c for c, _ in stem_nodes])
     radii = np.array([r for _, r in stem_nodes])
     everything = np.arange(len(p))
+    # the pass followed on through the plot's points is the crowns': a track
+    # that turns into the leaf clump beside a branch's thin end takes the
+    # branch's own leaves, mostly, to its tree (held to its line there too,
+    # 90 simulated trees per age lost 5 N-S widths at 5 years and 3 E-W at
+    # 10); the branches measured are held to it
+    max_offset = np.inf if through is not None else branches.BRANCH_MAX_OFFSET
     # seeds from a little under the crown base: the lowest branches leave there
     for bid, b in enumerate(branches.trace_branches(p, wood, centres, radii, z_min=z_min - 0.3, step=step,
-                                                   thickness=thickness, kd=kd, seed=seed, through=through),
+                                                   thickness=thickness, kd=kd, seed=seed, through=through,
+                                                   max_offset=max_offset),
                          start=1):
         for tsl, piece in b.slices:
             add(tsl, everything, piece, float(tsl.centre[2] - base_z), b.thickness, branch_id=bid)

@@ -576,6 +576,12 @@ def top_line(centres: npt.ArrayLike, radii: npt.ArrayLike, *,
     return mid + float((c[-1] - mid) @ d) * d, d, float(np.median(r[-5:]))
 
 
+#: Margin (m) on :func:`track`'s ``max_offset``: a thin branch's centres,
+#: read from a few points on one side of its ring, wander by about a
+#: centimetre, and it bends by a few more per step.
+OFFSET_MARGIN = 0.03
+
+
 def piece_at(kd: Any, c_pred: FloatArray, t: FloatArray, u: FloatArray, v: FloatArray, r: float, thickness: float,
              widest: float, narrowest: float) -> tuple[FloatArray, npt.NDArray[np.intp], npt.NDArray[np.intp], FloatArray,
                                                        float, float] | None:
@@ -611,6 +617,15 @@ def piece_at(kd: Any, c_pred: FloatArray, t: FloatArray, u: FloatArray, v: Float
     return xy, idx, piece, centre2, r_new, float(np.mean(along[piece]))
 
 
+def _offset(centre: FloatArray, bend: FloatArray, u: FloatArray, v: FloatArray) -> float:
+    """How far (m) a piece's centre (in a slab's frame ``u, v``) lies off
+    its track's line carried straight on, or carried on bending as it
+    bent at the last step (``bend``: that turn over a step, 3D), whichever
+    is nearer: a bending branch's next ring is off the straight line by its
+    curvature."""
+    return min(float(np.hypot(*centre)), float(np.hypot(centre[0] - bend @ u, centre[1] - bend @ v)))
+
+
 def track(
     xyz: npt.ArrayLike,
     start: npt.ArrayLike,
@@ -627,6 +642,7 @@ def track(
     max_shrink: float = np.inf,
     max_thickness: float | None = None,
     max_widening: float = np.inf,
+    max_offset: float = np.inf,
 ) -> list[tuple[Slice, npt.NDArray[np.intp]]]:
     """Follows a stem (or branch) slice by slice from a known point.
 
@@ -649,6 +665,11 @@ def track(
     the narrowest of the last three is a miss (in an interlocked crown the
     slabs round a stem's thin top take in the branches round it, a
     neighbour's too, and each step's piece is a little wider).
+    Nor does it jump sideways: a piece whose centre lies more than
+    ``max_offset`` radii (+ :data:`OFFSET_MARGIN`) off the predicted axis
+    point is a miss (past a branch's last clear ring the slab's nearest
+    piece is often a clump of its leaves beside the wood, and a track that
+    takes one turns off the branch and soon stops).
     Where a slab holds no piece, it is cut again twice as thick, and again,
     up to ``max_thickness``, before it counts as a miss: an upper stem in
     the crown is seen through gaps in the leaves, a handful of points per
@@ -674,6 +695,9 @@ def track(
             piece (default: ``thickness`` only).
         max_widening: Largest factor a piece may be wider by than the
             narrowest of the last three (default: any).
+        max_offset: Farthest a piece's centre may lie off the predicted
+            axis point, in radii of the piece followed, plus
+            :data:`OFFSET_MARGIN` (default: anywhere in the slab's reach).
 
     Returns:
         ``(slice, piece)`` pairs: the :class:`Slice` (all its points, centred
@@ -698,6 +722,7 @@ def track(
         thicknesses.append(2 * thicknesses[-1])
     r, s, misses = float(radius), float(s0), 0
     recent = [r]  # the last three pieces' radii
+    turn = np.zeros(3)  # how the direction turned at the last step
     while len(out) < max_slices:
         s += step
         c_pred = c + step * t
@@ -706,6 +731,8 @@ def track(
         for th in thicknesses:
             found = piece_at(kd, c_pred, t, u, v, r, th, min(max_growth * r, max_radius, max_widening * min(recent)),
                              r / max_shrink)
+            if found is not None and _offset(found[3], step * turn, u, v) > max_offset * r + OFFSET_MARGIN:
+                found = None
             if found is not None:
                 break
         if found is None:
@@ -724,8 +751,9 @@ def track(
         new_c = sl.point(centre2)
         out.append((sl, piece))
         move = new_c - c
-        t = t + move / np.linalg.norm(move)
-        t /= np.linalg.norm(t)
+        t_new = t + move / np.linalg.norm(move)
+        t_new /= np.linalg.norm(t_new)
+        turn, t = t_new - t, t_new
         c, r = new_c, max(r_new, 0.005)
         recent = (recent + [r])[-3:]
     return out
