@@ -779,12 +779,16 @@ STEM_RADIUS_CAP = 1.25
 #: 10-year plots the pieces on the branch's own wood lie a median 1.5 cm
 #: off that axis (95 % within 5.3 cm), those off it 5.2 cm (a tenth past
 #: 11.5 cm): 3 of 492 on the wood and 25 of 129 off it are more than 2
-#: radii + 3 cm out. Replayed on nine plots (``benches/branch_replay.py``,
-#: three per age), lengths within 20 % of the truth 162 / 201 / 144 ->
-#: 168 / 205 / 138 of the found branches (5 / 10 / 20 years), found 201 /
-#: 253 / 222 -> 203 / 253 / 219. The 20-year lengths lost were right by
-#: luck: looked at, their tracks had run off the branch onto leaves and
-#: twigs in line with it, which now stop them.
+#: radii + 3 cm out. Over 90 simulated trees per age (``python
+#: benches/skeleton_metrics.py --seeds 3 --draws 3``), lengths within 20 %
+#: of the truth 485 / 596 / 430 -> 498 / 603 / 424 of the found branches
+#: (80.0 / 79.3 / 65.2 -> 81.8 / 80.3 / 64.3 %; 5 / 10 / 20 years), found
+#: 606 / 752 / 660 -> 609 / 751 / 659. The 20-year lengths lost were right
+#: by luck: looked at (replayed), their tracks had run off the branch onto
+#: leaves and twigs in line with it, which now stop them. Not for the
+#: crowns' pass (:func:`vdt.measure_plot`): there the leaves such a track
+#: reaches are mostly the branch's own, and held to the line too the
+#: tracks lost 5 of the 90 N-S widths at 5 years, 3 E-W at 10.
 BRANCH_MAX_OFFSET = 2.0
 
 
