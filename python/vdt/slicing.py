@@ -578,7 +578,7 @@ def top_line(centres: npt.ArrayLike, radii: npt.ArrayLike, *,
 
 #: Margin (m) on :func:`track`'s ``max_offset``: a thin branch's centres,
 #: read from a few points on one side of its ring, wander by about a
-#: centimetre, and it bends by a few more per step.
+#: centimetre from slice to slice, and its bend changes along it.
 OFFSET_MARGIN = 0.03
 
 
@@ -666,10 +666,11 @@ def track(
     slabs round a stem's thin top take in the branches round it, a
     neighbour's too, and each step's piece is a little wider).
     Nor does it jump sideways: a piece whose centre lies more than
-    ``max_offset`` radii (+ :data:`OFFSET_MARGIN`) off the predicted axis
-    point is a miss (past a branch's last clear ring the slab's nearest
-    piece is often a clump of its leaves beside the wood, and a track that
-    takes one turns off the branch and soon stops).
+    ``max_offset`` radii (+ :data:`OFFSET_MARGIN`) off the axis carried on,
+    straight or bending as it bent at the last step, is a miss (past a
+    branch's last clear ring the slab's nearest piece is often a clump of
+    its leaves beside the wood, and a track that takes one turns off the
+    branch and soon stops).
     Where a slab holds no piece, it is cut again twice as thick, and again,
     up to ``max_thickness``, before it counts as a miss: an upper stem in
     the crown is seen through gaps in the leaves, a handful of points per
@@ -695,9 +696,9 @@ def track(
             piece (default: ``thickness`` only).
         max_widening: Largest factor a piece may be wider by than the
             narrowest of the last three (default: any).
-        max_offset: Farthest a piece's centre may lie off the predicted
-            axis point, in radii of the piece followed, plus
-            :data:`OFFSET_MARGIN` (default: anywhere in the slab's reach).
+        max_offset: Farthest a piece's centre may lie off the axis carried
+            on, in radii of the piece followed, plus :data:`OFFSET_MARGIN`
+            (default: anywhere in the slab's reach).
 
     Returns:
         ``(slice, piece)`` pairs: the :class:`Slice` (all its points, centred
