@@ -172,11 +172,12 @@ def evaluate(preset: str, seed: int, draw: int = 0, scanned: tuple[Any, Any] | N
             continue
         raw["found"][0] += 1
         got = t.loc[d.idxmin()]
-        for k in ("height", "crown_width_ns", "crown_width_ew", "tilt"):
-            raw[k].append(abs(float(got[k]) - float(tr[k])))
+        err = {k: float(got[k]) - float(tr[k]) for k in ("height", "crown_width_ns", "crown_width_ew", "tilt")}
+        for k, e in err.items():
+            raw[k].append(abs(e))
         # measured less true: whether the errors lean one way (crowns read
         # narrow where a neighbour took their branches' far ends)
-        raw["signed"].append(tuple(float(got[k]) - float(tr[k]) for k in ("height", "crown_width_ns", "crown_width_ew")))
+        raw["signed"].append((err["height"], err["crown_width_ns"], err["crown_width_ew"]))
         # the same crown metrics from the tree's true points (above the crown
         # base measured, heights from its stem base): what a perfect
         # segmentation would give, so the table tells the segmentation's

@@ -732,7 +732,8 @@ def track(
         for th in thicknesses:
             found = piece_at(kd, c_pred, t, u, v, r, th, min(max_growth * r, max_radius, max_widening * min(recent)),
                              r / max_shrink)
-            if found is not None and _offset(found[3], step * turn, u, v) > max_offset * r + OFFSET_MARGIN:
+            if (found is not None and max_offset < np.inf
+                    and _offset(found[3], step * turn, u, v) > max_offset * r + OFFSET_MARGIN):
                 found = None
             if found is not None:
                 break
