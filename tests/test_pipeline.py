@@ -693,3 +693,35 @@ def test_a_cloud_of_a_few_points_is_named_too_few():
     pts = np.random.default_rng(2).uniform(0, 5, (12, 3))
     with pytest.raises(ValueError, match="12 points, too few"):
         vdt.measure_plot(pts)
+
+
+def test_a_plot_in_feet_is_refused_then_measured_in_metres(scan, tmp_path, capsys):
+    import laspy
+    from laspy.vlrs.known import WktCoordinateSystemVlr
+
+    ftus = 1200 / 3937
+    xyz = np.asarray(scan.points.xyz)[::4]
+    header = laspy.LasHeader(point_format=6, version="1.4")
+    header.scales, header.offsets = np.full(3, 1e-4), np.floor(xyz.min(axis=0) / ftus)
+    header.vlrs.append(WktCoordinateSystemVlr(
+        'PROJCS["NAD83 / California zone 3 (ftUS)",GEOGCS["NAD83",UNIT["degree",0.0174532925199433]],'
+        'PROJECTION["Lambert_Conformal_Conic_2SP"],UNIT["US survey foot",0.3048006096012192]]'))
+    header.global_encoding.wkt = True
+    las = laspy.LasData(header)
+    las.x, las.y, las.z = (xyz / ftus).T
+    las.write(tmp_path / "feet.las")
+    with pytest.raises(ValueError, match="US survey foot.*units='crs'"):
+        vdt.measure_plot(tmp_path / "feet.las", progress=False)
+    assert main(["measure", str(tmp_path / "feet.las"), "-o", str(tmp_path / "refused"), "-q"]) == 2
+    assert "--units crs" in capsys.readouterr().err
+    assert main(["measure", str(tmp_path / "feet.las"), "-o", str(tmp_path / "out"), "-q", "--method", "limit",
+                 "--units", "crs", "--no-points"]) == 0
+    got = pd.read_csv(tmp_path / "out" / "trees.csv")
+    assert json.loads((tmp_path / "out" / "run.json").read_text())["params"]["units"]["horizontal"] == "US survey foot"
+    metres = vdt.measure_plot(xyz, progress=False, method="limit")
+    assert len(got) == len(metres.trees) >= 3
+    # the same trees, in metres (the file holds them to 0.03 mm)
+    np.testing.assert_allclose(got[["x", "y"]], metres.trees[["x", "y"]], atol=0.01)
+    np.testing.assert_allclose(got["dbh"], metres.trees["dbh"], atol=0.003)
+    with pytest.raises(ValueError, match="units='crs' is for a file path"):
+        vdt.measure_plot(xyz, units="crs")

@@ -80,6 +80,108 @@ def test_las_columns_and_crs(tmp_path):
         read(tmp_path / "crs.las", columns=["nope"])
 
 
+# CRSs as LAS files carry them: a state plane zone in US survey feet (WKT1,
+# the EPSG:2227 form), the same in WKT2, UTM in metres with heights in feet
+# (a compound CRS), and plain longitude and latitude
+_FTUS = 0.3048006096012192
+_WKT1_FTUS = ('PROJCS["NAD83 / California zone 3 (ftUS)",GEOGCS["NAD83",DATUM["North_American_Datum_1983",'
+              'SPHEROID["GRS 1980",6378137,298.257222101]],PRIMEM["Greenwich",0],UNIT["degree",0.0174532925199433]],'
+              'PROJECTION["Lambert_Conformal_Conic_2SP"],PARAMETER["standard_parallel_1",38.43],'
+              'PARAMETER["false_easting",6561666.667],UNIT["US survey foot",0.3048006096012192,'
+              'AUTHORITY["EPSG","9003"]],AXIS["Easting",EAST],AXIS["Northing",NORTH],AUTHORITY["EPSG","2227"]]')
+_WKT2_FTUS = ('PROJCRS["NAD83 / California zone 3 (ftUS)",BASEGEOGCRS["NAD83",DATUM["North American Datum 1983",'
+              'ELLIPSOID["GRS 1980",6378137,298.257222101,LENGTHUNIT["metre",1]]],'
+              'ANGLEUNIT["degree",0.0174532925199433]],CONVERSION["SPCS83 California zone 3 (US survey foot)",'
+              'METHOD["Lambert Conic Conformal (2SP)"],PARAMETER["Easting at false origin",6561666.667,'
+              'LENGTHUNIT["US survey foot",0.304800609601219]]],CS[Cartesian,2],'
+              'AXIS["easting (X)",east,LENGTHUNIT["US survey foot",0.304800609601219]],'
+              'AXIS["northing (Y)",north,LENGTHUNIT["US survey foot",0.304800609601219]]]')
+_WKT1_UTM_FT_HEIGHTS = ('COMPD_CS["UTM 33N + heights in feet",PROJCS["WGS 84 / UTM zone 33N",GEOGCS["WGS 84",'
+                        'UNIT["degree",0.0174532925199433]],PROJECTION["Transverse_Mercator"],UNIT["metre",1]],'
+                        'VERT_CS["NAVD88 height (ft)",VERT_DATUM["North American Vertical Datum 1988",2005],'
+                        'UNIT["foot",0.3048],AXIS["Up",UP]]]')
+_WKT1_GEOGRAPHIC = ('GEOGCS["WGS 84",DATUM["WGS_1984",SPHEROID["WGS 84",6378137,298.257223563]],'
+                    'UNIT["degree",0.0174532925199433]]')
+
+
+def _las_with_wkt(tmp_path: Path, wkt: str, name: str = "crs.las") -> Path:
+    import laspy
+    from laspy.vlrs.known import WktCoordinateSystemVlr
+
+    las = laspy.read(_cloud(50).write(tmp_path / "plain.las"))
+    las.header.vlrs.append(WktCoordinateSystemVlr(wkt))
+    las.header.global_encoding.wkt = True
+    las.write(tmp_path / name)
+    return tmp_path / name
+
+
+def test_wkt_units():
+    from vdt.reading import wkt_units
+
+    for wkt in (_WKT1_FTUS, _WKT2_FTUS):
+        u = wkt_units(wkt)
+        assert u["horizontal"][0] == "US survey foot" and u["horizontal"][1] == pytest.approx(_FTUS)
+        assert u["vertical"] == u["horizontal"] and not u["geographic"]
+    u = wkt_units(_WKT1_UTM_FT_HEIGHTS)
+    assert u["horizontal"] == ("metre", 1.0) and u["vertical"] == ("foot", 0.3048)
+    assert wkt_units(_WKT1_GEOGRAPHIC)["geographic"]
+    # the metres of the ellipsoid and of a UTM zone are no foot
+    assert wkt_units('PROJCS["WGS 84 / UTM zone 33N",GEOGCS["WGS 84"],UNIT["metre",1]]')["horizontal"] == ("metre", 1.0)
+
+
+def test_las_crs_in_feet_refused_then_converted(tmp_path):
+    for wkt in (_WKT1_FTUS, _WKT2_FTUS):
+        p = _las_with_wkt(tmp_path, wkt)
+        with pytest.raises(ValueError, match=r"crs\.las: its CRS gives coordinates in US survey foot.*units='crs'"):
+            read(p)
+        plain = read(tmp_path / "plain.las").xyz
+        got = read(p, units="crs")
+        np.testing.assert_allclose(got.xyz, plain * _FTUS, rtol=1e-12)
+        assert got.meta["units"]["to_metres"] == pytest.approx((_FTUS,) * 3)
+
+
+def test_las_heights_in_feet_and_geographic(tmp_path):
+    p = _las_with_wkt(tmp_path, _WKT1_UTM_FT_HEIGHTS)
+    with pytest.raises(ValueError, match=r"metre \(x, y\) and foot \(z\)"):
+        read(p)
+    plain = read(tmp_path / "plain.las").xyz
+    got = read(p, units="crs").xyz
+    np.testing.assert_allclose(got[:, :2], plain[:, :2], rtol=1e-12)
+    np.testing.assert_allclose(got[:, 2], plain[:, 2] * 0.3048, rtol=1e-12)
+    g = _las_with_wkt(tmp_path, _WKT1_GEOGRAPHIC, "geo.las")
+    for units in (None, "crs"):
+        with pytest.raises(ValueError, match=r"geo\.las: its CRS is geographic.*reproject"):
+            read(g, units=units)
+    # told the unit outright, the CRS is not asked
+    np.testing.assert_allclose(read(g, units="m").xyz, plain)
+
+
+def test_las_geokeys_in_feet(tmp_path):
+    import laspy
+    from laspy.vlrs.geotiff import GeoKeyEntryStruct
+    from laspy.vlrs.known import GeoKeyDirectoryVlr
+
+    las = laspy.read(_cloud(50).write(tmp_path / "plain.las"))
+    vlr = GeoKeyDirectoryVlr()
+    vlr.geo_keys_header.number_of_keys = 2
+    vlr.geo_keys = [GeoKeyEntryStruct(3072, 0, 1, 2227), GeoKeyEntryStruct(3076, 0, 1, 9003)]
+    las.header.vlrs.append(vlr)
+    las.write(tmp_path / "keys.las")
+    with pytest.raises(ValueError, match="US survey foot"):
+        read(tmp_path / "keys.las")
+    np.testing.assert_allclose(read(tmp_path / "keys.las", units="crs").xyz, read(tmp_path / "plain.las").xyz * _FTUS)
+
+
+def test_units_given(tmp_path):
+    xyz = np.array([[0.0, 0.0, 0.0], [10.0, 20.0, 4.5]])
+    np.savetxt(tmp_path / "feet.xyz", xyz)
+    for units, f in (("ft", 0.3048), ("us-ft", 1200 / 3937), (0.5, 0.5), ("m", 1.0), ("crs", 1.0), (None, 1.0)):
+        np.testing.assert_allclose(read(tmp_path / "feet.xyz", units=units).xyz, xyz * f, rtol=1e-12)
+    for bad in ("yards", -1.0, 0.0, float("nan")):
+        with pytest.raises(ValueError, match="units"):
+            read(tmp_path / "feet.xyz", units=bad)
+
+
 @pytest.mark.parametrize("ext", ["las", "laz"])
 def test_las_truncated(tmp_path, ext):
     p = _cloud(5000).write(tmp_path / f"c.{ext}")

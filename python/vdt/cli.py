@@ -96,6 +96,16 @@ def tape_demo(outdir: Path, method: str, threads: int | None) -> int:
     return 0 if all(m.closed for m in results) else 1
 
 
+def _units(text: str | None) -> str | float | None:
+    """``--units``: a name as it stands, a number as metres per unit."""
+    if text is None:
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
 def measure(args: argparse.Namespace) -> int:
     from .pipeline import measure_plot
 
@@ -105,7 +115,8 @@ def measure(args: argparse.Namespace) -> int:
     try:
         result = measure_plot(args.input, step=args.step, thickness=args.thickness, method=args.method,
                               jobs=args.jobs, seed=args.seed, progress=not args.quiet,
-                              branch_step=0.25 if args.branches else None, crown_alpha=args.crown_alpha)
+                              branch_step=0.25 if args.branches else None, crown_alpha=args.crown_alpha,
+                              units=_units(args.units))
     except (ValueError, TypeError, OSError) as e:
         print(f"vdt measure: {e}", file=sys.stderr)
         return 2
@@ -263,6 +274,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--crown-alpha", type=float, default=None, metavar="M",
                    help="also measure each crown's alpha-shape volume with this radius, m (e.g. 1.0): the "
                         "crown_volume_alpha column, beside the convex hull's crown_volume")
+    p.add_argument("--units", default=None, metavar="U",
+                   help="what the coordinates are in: crs (convert by the file's CRS), m, ft, us-ft, or metres "
+                        "per unit (default: metres; a LAS/LAZ file whose CRS says feet is refused)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     p.add_argument("-j", "--jobs", type=int, default=None, help="threads (default: all cores)")
     p = sub.add_parser("demo", help="simulate a 10-tree plot, measure it with the whole pipeline, compare with the truth")

@@ -301,12 +301,16 @@ def _versions() -> dict[str, str]:
             "pandas": pd.__version__, "laspy": laspy.__version__}
 
 
-def _load(source: Any) -> tuple[PointCloud, bool]:
-    """The input as a cloud, and whether we own it (may modify it)."""
+def _load(source: Any, units: str | float | None = None) -> tuple[PointCloud, bool]:
+    """The input as a cloud, and whether we own it (may modify it); ``units``
+    as :func:`vdt.read` takes them, for a path only."""
     from .reading import read
 
     if isinstance(source, (str, os.PathLike)):
-        return read(source), True
+        return read(source, units=units), True
+    if units is not None:
+        raise ValueError(f"units={units!r} is for a file path (vdt.read's units); scale the points of an array or "
+                         "cloud to metres before passing them")
     if isinstance(source, PointCloud):
         return source, False
     points = getattr(source, "points", None)
@@ -397,6 +401,7 @@ def measure_plot(
     jobs: int | None = None,
     seed: int = 0,
     progress: bool | None = None,
+    units: str | float | None = None,
 ) -> PlotResult:
     """Measures every tree of a plot scan.
 
@@ -482,6 +487,13 @@ def measure_plot(
         seed: Seed of the stem fits, the branch seeds' line search and the
             tape: same input and seed, same result.
         progress: Progress bars on stderr (default: when it is a terminal).
+        units: What a file's coordinates are in, as :func:`vdt.read` takes
+            it: None metres (a LAS/LAZ file whose CRS says feet or degrees
+            is refused, naming the fix), ``"crs"`` converted by the CRS's
+            units, or ``"ft"``, ``"us-ft"``, metres per unit. The results
+            are then in metres; the labelled copy of a LAS/LAZ file's
+            points keeps its own units. Only for a path: scale an array or
+            cloud before passing it.
 
     Returns:
         A :class:`PlotResult`.
@@ -489,7 +501,7 @@ def measure_plot(
     Raises:
         TypeError: A source of another kind.
         ValueError: Unreadable files, no points, NaN coordinates, bad
-            settings, no ground found — each naming the problem. Failures of
+            settings, a CRS in feet or degrees, no ground found — each naming the problem. Failures of
             single trees or slices do not raise: they are in the tables.
     """
     from tqdm.auto import tqdm
@@ -523,7 +535,9 @@ def measure_plot(
 
     t = time.perf_counter()
     t_start = t
-    cloud, owned = _load(source)
+    cloud, owned = _load(source, units)
+    # what the file's coordinates were scaled from, if they were
+    params["units"] = cloud.meta.get("units")
     if len(cloud) == 0:
         raise ValueError("the point cloud is empty: nothing to measure")
     if not np.isfinite(cloud.xyz).all():

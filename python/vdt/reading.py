@@ -25,7 +25,7 @@ import numpy.typing as npt
 
 from .pointcloud import PointCloud
 
-__all__ = ["read", "SUPPORTED", "LAS_ATTRIBUTES"]
+__all__ = ["read", "wkt_units", "SUPPORTED", "LAS_ATTRIBUTES", "UNIT_NAMES"]
 
 _LAS_EXT = (".las", ".laz")
 _PLY_EXT = (".ply",)
@@ -48,6 +48,7 @@ def read(
     columns: Sequence[str] | None = None,
     chunk_size: int = 2_000_000,
     progress: bool | None = None,
+    units: str | float | None = None,
 ) -> PointCloud:
     """Reads a point cloud; the format is chosen by the file name's ending.
 
@@ -86,16 +87,36 @@ def read(
         progress: Show a tqdm bar for chunked LAS/LAZ reads: None shows it
             when stderr is a terminal and the read takes more than a few
             chunks; True always; False never.
+        units: What the coordinates are in (vdt measures in metres).
+            None: metres; a LAS/LAZ file whose CRS says otherwise (feet,
+            or degrees of a geographic CRS) is refused with the fix.
+            ``"crs"``: converted to metres by the units the file's CRS
+            names (horizontal and vertical apart; unchanged without a CRS).
+            ``"m"``, ``"ft"`` (international foot, 0.3048 m), ``"us-ft"``
+            (US survey foot, 1200/3937 m) or a number of metres per unit:
+            all three coordinates scaled so, whatever the CRS says (for a
+            text file in feet, or a CRS known to be wrong).
 
     Returns:
         The points, ``xyz`` in metres; ``meta["source"]`` is the path and
         ``meta["format"]`` one of ``las``, ``laz``, ``ply``, ``text``, ``npy``.
+        Where the coordinates were scaled, ``meta["units"]`` says from what
+        (``horizontal``, ``vertical``, ``to_metres``: the factors x y z);
+        LAS ``offsets`` and ``scales`` stay the file's.
 
     Raises:
         FileNotFoundError: The file does not exist.
         ValueError: Unknown extension, a file that is not what its name
             says, truncated or malformed content, NaN/infinite coordinates,
-            no points, or an unknown name in ``columns``.
+            no points, an unknown name in ``columns``, a CRS in other units
+            than metres (with ``units=None``), or ``units`` not understood.
+
+    Example:
+        >>> import tempfile, pathlib, numpy as np
+        >>> f = pathlib.Path(tempfile.mkdtemp()) / "tree_in_feet.xyz"
+        >>> np.savetxt(f, [[0.0, 0.0, 0.0], [10.0, 0.0, 4.5]])
+        >>> read(f, units="ft").xyz[1].round(4).tolist()
+        [3.048, 0.0, 1.3716]
     """
     path = Path(path)
     ext = path.suffix.lower()
@@ -112,6 +133,7 @@ def read(
         raise ValueError(f"chunk_size must be a positive number of points, got {chunk_size}")
     if path.stat().st_size == 0:
         raise ValueError(f"{path}: empty file (0 bytes), no points to read")
+    scale = _units_asked(units)
 
     if ext in _LAS_EXT:
         pc = _read_las(path, columns, chunk_size, progress)
@@ -122,6 +144,7 @@ def read(
     else:
         pc = _read_text(path, columns)
     _check_finite(path, pc)
+    _to_metres(path, pc, units, scale)
     return pc
 
 
@@ -150,6 +173,125 @@ def _check_finite(path: Path, pc: PointCloud) -> None:
             f"at point indices {where}{extra}; fix or remove them in the file"
         )
     pc.meta.pop("_lines", None)
+
+
+# -- units ------------------------------------------------------------------
+#: Metres per unit, by the names :func:`read`'s ``units`` takes.
+UNIT_NAMES: dict[str, float] = {"m": 1.0, "ft": 0.3048, "us-ft": 1200.0 / 3937.0}
+
+#: EPSG's length units by code, as GeoTIFF keys give them (ProjLinearUnitsGeoKey,
+#: VerticalUnitsGeoKey): name and metres per unit.
+_EPSG_UNITS: dict[int, tuple[str, float]] = {
+    9001: ("metre", 1.0), 9002: ("foot", 0.3048), 9003: ("US survey foot", 1200.0 / 3937.0),
+    9005: ("Clarke's foot", 0.3047972654), 9036: ("kilometre", 1000.0),
+}
+
+_WKT_UNIT = re.compile(r'\b(LENGTHUNIT|ANGLEUNIT|SCALEUNIT|TIMEUNIT|UNIT)\s*[\[(]\s*"([^"]*)"\s*,\s*([-+0-9.eE]+)')
+_WKT_VERTICAL = re.compile(r"\b(VERT_CS|VERTCRS|VERTICALCRS)\s*[\[(]")
+_WKT_PROJECTED = re.compile(r"\b(PROJCS|PROJCRS|PROJECTEDCRS|GEOCCS)\s*[\[(]")
+_WKT_GEOGRAPHIC = re.compile(r"\b(GEOGCS|GEOGCRS|GEOGRAPHICCRS|GEODCRS|GEODETICCRS)\s*[\[(]")
+# a WKT1 UNIT is angular by its name only (WKT2 says ANGLEUNIT)
+_ANGULAR = ("degree", "radian", "grad", "gon", "arc", "minute", "second")
+
+
+def _units_asked(units: str | float | None) -> float | None:
+    """``read``'s ``units`` as metres per unit, None for None and "crs"."""
+    if units is None or (isinstance(units, str) and units.lower() == "crs"):
+        return None
+    if isinstance(units, str):
+        if units.lower() not in UNIT_NAMES:
+            raise ValueError(f"units={units!r} not understood: give None (metres), 'crs' (the file's CRS says), "
+                             f"one of {', '.join(map(repr, UNIT_NAMES))} or metres per unit as a number")
+        return UNIT_NAMES[units.lower()]
+    try:
+        f = float(units)
+    except (TypeError, ValueError):
+        raise ValueError(f"units={units!r} not understood: give None, 'crs', a unit name or metres per unit") from None
+    if not (math.isfinite(f) and f > 0):
+        raise ValueError(f"units must be a positive number of metres per unit, got {units!r}")
+    return f
+
+
+def wkt_units(wkt: str) -> dict[str, Any]:
+    """The length units a CRS in WKT (1 or 2, ESRI's too) gives coordinates in.
+
+    The horizontal unit is the last length unit before any vertical CRS
+    (a projected CRS states it after its parameters, or on its axes), the
+    vertical one the last in the vertical CRS; without a vertical CRS the
+    heights are taken to be in the horizontal unit, as LAS files have them.
+
+    Returns:
+        ``horizontal`` and ``vertical``: ``(name, metres per unit)`` or None
+        where the WKT names none; ``geographic``: True for longitude and
+        latitude in degrees.
+
+    Example:
+        >>> wkt_units('PROJCS["NAD83 / zone (ftUS)",GEOGCS["NAD83",UNIT["degree",0.0174532925199433]],'
+        ...           'PROJECTION["Lambert_Conformal_Conic_2SP"],UNIT["US survey foot",0.304800609601219]]')["horizontal"]
+        ('US survey foot', 0.304800609601219)
+    """
+    m = _WKT_VERTICAL.search(wkt)
+    flat, vert = (wkt[:m.start()], wkt[m.start():]) if m else (wkt, "")
+
+    def last_length(part: str) -> tuple[str, float] | None:
+        found = [(name, float(f)) for kw, name, f in _WKT_UNIT.findall(part)
+                 if kw == "LENGTHUNIT" or (kw == "UNIT" and not any(a in name.lower() for a in _ANGULAR))]
+        return found[-1] if found else None
+
+    geographic = _WKT_PROJECTED.search(flat) is None and _WKT_GEOGRAPHIC.search(flat) is not None
+    horizontal = None if geographic else last_length(flat)
+    return {"horizontal": horizontal, "vertical": last_length(vert) if vert else horizontal,
+            "geographic": geographic}
+
+
+def _crs_units(meta: dict[str, Any]) -> dict[str, Any] | None:
+    """The units a LAS file's CRS (``meta`` from :func:`_las_crs`) names, as
+    :func:`wkt_units` gives them; None where it names none."""
+    if meta.get("crs"):
+        u = wkt_units(meta["crs"])
+        return u if u["geographic"] or u["horizontal"] or u["vertical"] else None
+    codes = meta.get("_geokeys") or {}
+    if 3076 in codes or 4099 in codes:  # ProjLinearUnitsGeoKey, VerticalUnitsGeoKey
+        def unit(code: int | None) -> tuple[str, float] | None:
+            if code is None:
+                return None
+            return _EPSG_UNITS.get(int(code), (f"EPSG unit {code}", math.nan))
+        h = unit(codes.get(3076))
+        return {"horizontal": h, "vertical": unit(codes.get(4099)) or h, "geographic": False}
+    return None
+
+
+def _to_metres(path: Path, pc: PointCloud, units: str | float | None, scale: float | None) -> None:
+    """Scales ``pc`` to metres as :func:`read`'s ``units`` asks, or refuses
+    a file whose CRS is in other units."""
+    crs = _crs_units(pc.meta)
+    pc.meta.pop("_geokeys", None)
+    if scale is not None:
+        if scale != 1.0:
+            pc.xyz *= scale
+            pc.meta["units"] = {"horizontal": str(units), "vertical": str(units), "to_metres": (scale,) * 3}
+        return
+    if crs is None:
+        return
+    fix = ("reproject the file to a projected CRS in metres (e.g. its UTM zone, with PDAL or CloudCompare)")
+    if crs["geographic"]:
+        raise ValueError(f"{path}: its CRS is geographic: x and y are degrees of longitude and latitude, not metres; "
+                         f"{fix}")
+    h, v = crs["horizontal"] or ("metre", 1.0), crs["vertical"] or crs["horizontal"] or ("metre", 1.0)
+    if not (math.isfinite(h[1]) and math.isfinite(v[1])):
+        name = h[0] if not math.isfinite(h[1]) else v[0]
+        raise ValueError(f"{path}: its CRS gives coordinates in {name}, a unit vdt does not know; pass units= "
+                         f"metres per unit, or {fix}")
+    if abs(h[1] - 1.0) < 1e-9 and abs(v[1] - 1.0) < 1e-9:
+        return
+    if units is None:
+        what = h[0] if abs(v[1] - h[1]) < 1e-12 else f"{h[0]} (x, y) and {v[0]} (z)"
+        raise ValueError(f"{path}: its CRS gives coordinates in {what}, and vdt measures in metres. Read it with "
+                         "units='crs' to convert them (vdt.read(path, units='crs'), measure_plot(path, units='crs'), "
+                         f"or `vdt measure --units crs`), or {fix}")
+    pc.xyz[:, :2] *= h[1]
+    pc.xyz[:, 2] *= v[1]
+    pc.meta["units"] = {"horizontal": h[0], "vertical": v[0], "to_metres": (h[1], h[1], v[1])}
 
 
 # -- LAS / LAZ ----------------------------------------------------------------
@@ -264,7 +406,9 @@ def _las_crs(h: Any) -> dict[str, Any]:
             # 3072 ProjectedCSTypeGeoKey, 2048 GeographicTypeGeoKey (GeoTIFF spec)
             codes = {k.id: k.value_offset for k in v.geo_keys}
             epsg = codes.get(3072) or codes.get(2048)
-            return {"crs": None, "crs_epsg": int(epsg) if epsg and epsg != 32767 else None}
+            # the keys stay for the units (read drops them): 3076 ProjLinearUnitsGeoKey, 4099 VerticalUnitsGeoKey
+            return {"crs": None, "crs_epsg": int(epsg) if epsg and epsg != 32767 else None,
+                    "_geokeys": {k: codes[k] for k in (3076, 4099) if k in codes}}
     return {"crs": None}
 
 
