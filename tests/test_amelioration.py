@@ -428,6 +428,50 @@ def test_auto_fill_takes_a_circle_on_a_short_arc_and_an_ellipse_on_a_long_one():
     assert vdt.measure_slice(long, method="limit", fill_gaps="auto").area == pytest.approx(shape.area, rel=0.02)
 
 
+def test_a_sparse_arc_the_detector_cannot_enter_is_filled_round_its_circle():
+    # ten points over 120 degrees of a 10 cm branch, 1 mm noise: the tape's
+    # detector, derived from so sparse a spacing, passes none of the gaps
+    # on about half the draws, and the paper's rule then fills nothing and
+    # leaves the slice open; the missing outline is filled all the same
+    answers, unpassable = [], 0
+    for seed in range(30):
+        rng = np.random.default_rng(seed)
+        t = np.sort(rng.uniform(0.0, math.radians(120), 10))
+        r = 0.05 + rng.normal(0.0, 0.001, 10)
+        xy = np.c_[r * np.cos(t), r * np.sin(t)] + [3.0, 4.0]
+        c = completeness(xy)
+        assert c.grade == "low"
+        paper = vdt.measure_slice(xy, method="limit", fill_gaps="paper")
+        m = vdt.measure_slice(xy, method="limit", fill_gaps=True)
+        if not c.gap_passable:
+            unpassable += 1
+            assert not paper.closed  # nothing filled: the tape got inside
+            assert fill_gaps(xy, method="paper").filled is False
+        if m.closed:
+            answers.append(m.girth_diameter)
+    assert unpassable >= 10
+    assert len(answers) >= 26
+    assert np.all(np.abs(np.array(answers) - 0.10) < 0.01)
+    assert abs(np.median(answers) - 0.10) < 0.003
+
+
+def test_the_buffer_round_a_gap_stays_within_the_branch():
+    # a detector wider than the branch (a sparse slice's): the buffer is
+    # capped at half the fitted radius, so the links do not cut across
+    t = np.radians([0, 12, 24, 36, 48, 60, 72, 84, 96, 108, 180])
+    xy = np.c_[0.05 * np.cos(t), 0.05 * np.sin(t)]
+    f = fill_gaps(xy, method="auto", detector_radius=0.13)
+    assert f.filled
+    synth = f.points[f.synthetic]
+    # every synthetic point lies on or just inside the circle (a link from
+    # a recorded point to its breakpoint is a chord of at most half a radius)
+    rho = np.hypot(*synth.T)
+    assert rho.max() < 0.0505 and rho.min() > 0.05 * math.cos(math.asin(0.25)) - 1e-4
+    # a buffer of the detector's radius (the paper's rule) sends the links across
+    g = fill_gaps(xy, method="circle", detector_radius=0.13, buffer=0.13)
+    assert np.hypot(*g.points[g.synthetic].T).min() < 0.04
+
+
 def test_core_ellipse_functions_refuse_bad_input():
     from vdt import _core
 

@@ -60,6 +60,7 @@ __all__ = [
     "COVERAGE_MIN_GAP_DEG",
     "COVERAGE_STEP_FACTOR",
     "MAX_AXIS_FACTOR",
+    "BUFFER_MAX_FRACTION",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -101,6 +102,15 @@ MAX_AXIS_FACTOR = 1.5
 #: Rounds of filling: after each, gaps are judged again with the detector the
 #: tape would derive from the filled slice (only when no detector is given).
 _FILL_ROUNDS = 4
+#: The buffer round a gap's last recorded points (:func:`fill_gaps`' step 3)
+#: is the detector's radius, but at most this fraction of the fitted
+#: ellipse's minor semi-axis. On a sparse slice the tape's detector, derived
+#: from the point spacing, can be wider than the branch itself (13 cm round
+#: a 10 cm branch base of ten points), and a buffer that wide sends the links
+#: from the recorded points to the breakpoints across the circle. On the
+#: three default simulated plots' branch bases (``benches/accuracy.py``) the
+#: cap takes the tape's RMSE from 0.51 to 0.48 cm; DBH and stems unchanged.
+BUFFER_MAX_FRACTION = 0.5
 
 def _finite_points(xy: Any, minimum: int, what: str) -> FloatArray:
     pts = _as_points(xy)
@@ -595,12 +605,19 @@ def _detector(pts: FloatArray, detector_radius: float | None, point_radius: floa
     return default_params(pts, detector_radius=detector_radius, point_radius=point_radius)
 
 
+def _uncovered(gaps: _Gaps, passable: npt.NDArray[np.bool_]) -> npt.NDArray[np.bool_]:
+    # a gap is missing outline when the detector can pass it, or when it is
+    # wider than the slice's ordinary spacing allows (COVERAGE_MIN_GAP_DEG,
+    # COVERAGE_STEP_FACTOR)
+    threshold = max(math.radians(COVERAGE_MIN_GAP_DEG), COVERAGE_STEP_FACTOR * float(np.median(gaps.width)))
+    return passable | (gaps.width > threshold)
+
+
 def _grade(pts: FloatArray, centre: tuple[float, float], radius: float, params: dict[str, float]) -> tuple[Completeness, _Gaps]:
     gaps = _angular_gaps(pts, centre)
     diameter = 2.0 * (params["detector_radius"] + params["point_radius"])
     passable = _passable(gaps, diameter)
-    threshold = max(math.radians(COVERAGE_MIN_GAP_DEG), COVERAGE_STEP_FACTOR * float(np.median(gaps.width)))
-    uncovered = passable | (gaps.width > threshold)
+    uncovered = _uncovered(gaps, passable)
     coverage = float(np.clip(1.0 - gaps.width[uncovered].sum() / (2.0 * np.pi), 0.0, 1.0))
     k = int(np.argmax(gaps.chord))
     grade: Grade
@@ -809,9 +826,20 @@ def fill_gaps(
     2. Points are sorted by angle around its centre; a gap between angular
        neighbours the detector could pass (chord and empty wedge both wider
        than its diameter ``2 (detector_radius + point_radius)``, see
-       :class:`Completeness`) is filled. If there is none (every ideal slice,
-       and any slice the tape closes as it is) the slice is returned
-       unchanged.
+       :class:`Completeness`) is filled. So is, on a slice graded low
+       (under half its outline recorded), every gap its coverage counts as
+       missing outline (wider than ``COVERAGE_MIN_GAP_DEG`` and
+       ``COVERAGE_STEP_FACTOR`` times the median angular step), except
+       with ``method="paper"``, which does as the paper does: on a sparse
+       slice the tape's detector, derived from the point spacing, is wide
+       and passes none of the gaps, and the tape closes round the recorded
+       arc alone (a 6.2 cm branch base with ten points over 30 % of its
+       outline read 2.6 cm; on the three default simulated plots the
+       branch bases' RMSE falls from 0.65 to 0.51 cm, with 262 answers of
+       267 instead of 256). A medium slice the tape closes as it is keeps
+       its recorded points alone: its measurement stays a measurement. If
+       there is no gap to fill (every ideal slice, and any other the tape
+       closes as it is) the slice is returned unchanged.
     3. Breakpoints (Figure 3e): from the foot point on the ellipse of the
        last recorded point on each side of the gap, the ellipse is followed
        into the gap until it leaves a buffer of radius ``buffer`` around that
@@ -838,7 +866,9 @@ def fill_gaps(
             points even when the tape re-derives a smaller detector from the
             filled slice (its rule never goes below 1.5 times the spacing).
         buffer: Radius of the buffer around a gap's last recorded points (m);
-            default the detector radius.
+            default the detector radius, at most :data:`BUFFER_MAX_FRACTION`
+            of the fitted ellipse's minor semi-axis (the paper's method: the
+            detector radius).
         point_radius: Radius of each point's disc in the tape (m).
         loss: Loss of the geometric fit (see :func:`fit_ellipse`).
 
@@ -862,6 +892,8 @@ def fill_gaps(
         spacing = 0.5 * min(params["spacing"], R) if params["spacing"] > 0 else 0.5 * R
     elif not (np.isfinite(spacing) and 0 < spacing < diameter):
         raise ValueError(f"spacing must be positive and below the detector's diameter {diameter:.4g} m, got {spacing!r}")
+    paper = method == "paper"
+    buffer_given = buffer is not None
     if buffer is None:
         buffer = R
     elif not (np.isfinite(buffer) and buffer > 0):
@@ -889,9 +921,14 @@ def fill_gaps(
         e = circle()
         radius = float(np.median(np.hypot(pts[:, 0] - e.centre[0], pts[:, 1] - e.centre[1])))
         comp, gaps = _grade(pts, e.centre, radius, params)
-    todo = np.flatnonzero(_passable(gaps, diameter))
+    to_fill = _passable(gaps, diameter)
+    if comp.grade == "low" and not paper:
+        to_fill = _uncovered(gaps, to_fill)
+    todo = np.flatnonzero(to_fill)
     if len(todo) == 0:
         return FilledSlice(pts, np.zeros(len(pts), dtype=bool), e, comp, (), float(spacing), False)
+    if not (buffer_given or paper):
+        buffer = min(buffer, BUFFER_MAX_FRACTION * e.b)
     if 2.0 * e.a > MAX_AXIS_FACTOR * extent:
         raise ValueError(
             f"fill_gaps: the {method} ellipse (major axis {2 * e.a:.3g} m) is more than {MAX_AXIS_FACTOR:g} times "
