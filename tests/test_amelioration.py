@@ -8,6 +8,7 @@ from scipy.optimize import minimize_scalar
 
 import vdt
 from vdt.amelioration import (
+    FILL_MAX_SCATTER,
     IDEAL_MIN_COVERAGE,
     Completeness,
     Ellipse,
@@ -453,6 +454,28 @@ def test_a_sparse_arc_the_detector_cannot_enter_is_filled_round_its_circle():
     assert len(answers) >= 26
     assert np.all(np.abs(np.array(answers) - 0.10) < 0.01)
     assert abs(np.median(answers) - 0.10) < 0.003
+
+
+def test_a_sparse_arc_that_shows_no_ring_is_not_filled_round_a_circle():
+    # fourteen points over 140 degrees of a 10 cm branch, scattered 2 cm
+    # across (clutter more than bark): where the detector passes no gap,
+    # the missing outline is filled only if the points sit on their circle
+    kinds = set()
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        t = np.sort(rng.uniform(0.0, math.radians(140), 14))
+        r = 0.05 + rng.normal(0.0, 0.02, 14)
+        xy = np.c_[r * np.cos(t), r * np.sin(t)]
+        try:
+            f = fill_gaps(xy, method="auto")
+        except ValueError:  # an arc too short for its circle: refused
+            continue
+        if f.completeness.grade != "low" or f.completeness.gap_passable:
+            continue
+        ring = f.ellipse.rms <= FILL_MAX_SCATTER * f.ellipse.b
+        assert f.filled == ring
+        kinds.add(ring)
+    assert kinds == {True, False}
 
 
 def test_the_buffer_round_a_gap_stays_within_the_branch():

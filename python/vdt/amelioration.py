@@ -61,6 +61,7 @@ __all__ = [
     "COVERAGE_STEP_FACTOR",
     "MAX_AXIS_FACTOR",
     "BUFFER_MAX_FRACTION",
+    "FILL_MAX_SCATTER",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -111,6 +112,14 @@ _FILL_ROUNDS = 4
 #: three default simulated plots' branch bases (``benches/accuracy.py``) the
 #: cap takes the tape's RMSE from 0.51 to 0.48 cm; DBH and stems unchanged.
 BUFFER_MAX_FRACTION = 0.5
+#: A low slice's missing outline (beyond the gaps the detector could pass)
+#: is filled only where its points sit on the fitted curve within this
+#: fraction of its minor semi-axis (rms): more scattered, the slice shows no
+#: ring, and a circle through it would be invented. On the real MLS_Clip
+#: cloud two DBH slices of 29 and 45 points scatter 0.38 and 0.49 of their
+#: radius, and filled they read 68 and 99 cm against circle fits of 60 and
+#: 81; the simulated branch bases keep their 0.48 cm.
+FILL_MAX_SCATTER = 0.3
 
 def _finite_points(xy: Any, minimum: int, what: str) -> FloatArray:
     pts = _as_points(xy)
@@ -827,7 +836,8 @@ def fill_gaps(
        neighbours the detector could pass (chord and empty wedge both wider
        than its diameter ``2 (detector_radius + point_radius)``, see
        :class:`Completeness`) is filled. So is, on a slice graded low
-       (under half its outline recorded), every gap its coverage counts as
+       (under half its outline recorded) whose points sit on the fitted
+       curve (:data:`FILL_MAX_SCATTER`), every gap its coverage counts as
        missing outline (wider than ``COVERAGE_MIN_GAP_DEG`` and
        ``COVERAGE_STEP_FACTOR`` times the median angular step), except
        with ``method="paper"``, which does as the paper does: on a sparse
@@ -922,7 +932,7 @@ def fill_gaps(
         radius = float(np.median(np.hypot(pts[:, 0] - e.centre[0], pts[:, 1] - e.centre[1])))
         comp, gaps = _grade(pts, e.centre, radius, params)
     to_fill = _passable(gaps, diameter)
-    if comp.grade == "low" and not paper:
+    if comp.grade == "low" and not paper and e.rms <= FILL_MAX_SCATTER * e.b:
         to_fill = _uncovered(gaps, to_fill)
     todo = np.flatnonzero(to_fill)
     if len(todo) == 0:
