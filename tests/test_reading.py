@@ -125,6 +125,12 @@ def test_wkt_units():
     u = wkt_units(_WKT1_UTM_FT_HEIGHTS)
     assert u["horizontal"] == ("metre", 1.0) and u["vertical"] == ("foot", 0.3048)
     assert wkt_units(_WKT1_GEOGRAPHIC)["geographic"]
+    # ESRI's WKT names a vertical CRS VERTCS
+    esri = ('PROJCS["NAD_1983_UTM_Zone_10N",GEOGCS["GCS_North_American_1983",UNIT["Degree",0.0174532925199433]],'
+            'PROJECTION["Transverse_Mercator"],UNIT["Meter",1.0]],VERTCS["NAVD_1988",VDATUM["North_American_Vertical_'
+            'Datum_1988"],PARAMETER["Vertical_Shift",0.0],UNIT["Foot_US",0.3048006096012192]]')
+    u = wkt_units(esri)
+    assert u["horizontal"] == ("Meter", 1.0) and u["vertical"] == ("Foot_US", pytest.approx(_FTUS))
     # the metres of the ellipsoid and of a UTM zone are no foot
     assert wkt_units('PROJCS["WGS 84 / UTM zone 33N",GEOGCS["WGS 84"],UNIT["metre",1]]')["horizontal"] == ("metre", 1.0)
 
@@ -170,6 +176,15 @@ def test_las_geokeys_in_feet(tmp_path):
     with pytest.raises(ValueError, match="US survey foot"):
         read(tmp_path / "keys.las")
     np.testing.assert_allclose(read(tmp_path / "keys.las", units="crs").xyz, read(tmp_path / "plain.las").xyz * _FTUS)
+    # model type 2: latitude and longitude
+    las = laspy.read(tmp_path / "plain.las")
+    vlr = GeoKeyDirectoryVlr()
+    vlr.geo_keys_header.number_of_keys = 2
+    vlr.geo_keys = [GeoKeyEntryStruct(1024, 0, 1, 2), GeoKeyEntryStruct(2048, 0, 1, 4326)]
+    las.header.vlrs.append(vlr)
+    las.write(tmp_path / "latlon.las")
+    with pytest.raises(ValueError, match="geographic"):
+        read(tmp_path / "latlon.las")
 
 
 def test_units_given(tmp_path):

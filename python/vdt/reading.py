@@ -187,7 +187,7 @@ _EPSG_UNITS: dict[int, tuple[str, float]] = {
 }
 
 _WKT_UNIT = re.compile(r'\b(LENGTHUNIT|ANGLEUNIT|SCALEUNIT|TIMEUNIT|UNIT)\s*[\[(]\s*"([^"]*)"\s*,\s*([-+0-9.eE]+)')
-_WKT_VERTICAL = re.compile(r"\b(VERT_CS|VERTCRS|VERTICALCRS)\s*[\[(]")
+_WKT_VERTICAL = re.compile(r"\b(VERT_CS|VERTCS|VERTCRS|VERTICALCRS)\s*[\[(]")  # VERTCS: ESRI's
 _WKT_PROJECTED = re.compile(r"\b(PROJCS|PROJCRS|PROJECTEDCRS|GEOCCS)\s*[\[(]")
 _WKT_GEOGRAPHIC = re.compile(r"\b(GEOGCS|GEOGCRS|GEOGRAPHICCRS|GEODCRS|GEODETICCRS)\s*[\[(]")
 # a WKT1 UNIT is angular by its name only (WKT2 says ANGLEUNIT)
@@ -251,6 +251,8 @@ def _crs_units(meta: dict[str, Any]) -> dict[str, Any] | None:
         u = wkt_units(meta["crs"])
         return u if u["geographic"] or u["horizontal"] or u["vertical"] else None
     codes = meta.get("_geokeys") or {}
+    if codes.get(1024) == 2:  # the model type: geographic (latitude, longitude)
+        return {"horizontal": None, "vertical": None, "geographic": True}
     if 3076 in codes or 4099 in codes:  # ProjLinearUnitsGeoKey, VerticalUnitsGeoKey
         def unit(code: int | None) -> tuple[str, float] | None:
             if code is None:
@@ -406,9 +408,10 @@ def _las_crs(h: Any) -> dict[str, Any]:
             # 3072 ProjectedCSTypeGeoKey, 2048 GeographicTypeGeoKey (GeoTIFF spec)
             codes = {k.id: k.value_offset for k in v.geo_keys}
             epsg = codes.get(3072) or codes.get(2048)
-            # the keys stay for the units (read drops them): 3076 ProjLinearUnitsGeoKey, 4099 VerticalUnitsGeoKey
+            # the keys stay for the units (read drops them): 1024 GTModelTypeGeoKey,
+            # 3076 ProjLinearUnitsGeoKey, 4099 VerticalUnitsGeoKey
             return {"crs": None, "crs_epsg": int(epsg) if epsg and epsg != 32767 else None,
-                    "_geokeys": {k: codes[k] for k in (3076, 4099) if k in codes}}
+                    "_geokeys": {k: codes[k] for k in (1024, 3076, 4099) if k in codes}}
     return {"crs": None}
 
 
