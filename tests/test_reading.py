@@ -162,29 +162,30 @@ def test_las_heights_in_feet_and_geographic(tmp_path):
     np.testing.assert_allclose(read(g, units="m").xyz, plain)
 
 
-def test_las_geokeys_in_feet(tmp_path):
+def _las_with_geokeys(tmp_path: Path, keys: list[tuple[int, int]], name: str) -> Path:
+    """The plain test cloud with a GeoTIFF key directory of (key, value) pairs."""
     import laspy
     from laspy.vlrs.geotiff import GeoKeyEntryStruct
     from laspy.vlrs.known import GeoKeyDirectoryVlr
 
     las = laspy.read(_cloud(50).write(tmp_path / "plain.las"))
     vlr = GeoKeyDirectoryVlr()
-    vlr.geo_keys_header.number_of_keys = 2
-    vlr.geo_keys = [GeoKeyEntryStruct(3072, 0, 1, 2227), GeoKeyEntryStruct(3076, 0, 1, 9003)]
+    vlr.geo_keys_header.number_of_keys = len(keys)
+    vlr.geo_keys = [GeoKeyEntryStruct(k, 0, 1, v) for k, v in keys]
     las.header.vlrs.append(vlr)
-    las.write(tmp_path / "keys.las")
+    las.write(tmp_path / name)
+    return tmp_path / name
+
+
+def test_las_geokeys_in_feet(tmp_path):
+    # a projected CRS (EPSG:2227) with its linear unit key: US survey feet
+    p = _las_with_geokeys(tmp_path, [(3072, 2227), (3076, 9003)], "keys.las")
     with pytest.raises(ValueError, match="US survey foot"):
-        read(tmp_path / "keys.las")
-    np.testing.assert_allclose(read(tmp_path / "keys.las", units="crs").xyz, read(tmp_path / "plain.las").xyz * _FTUS)
+        read(p)
+    np.testing.assert_allclose(read(p, units="crs").xyz, read(tmp_path / "plain.las").xyz * _FTUS)
     # model type 2: latitude and longitude
-    las = laspy.read(tmp_path / "plain.las")
-    vlr = GeoKeyDirectoryVlr()
-    vlr.geo_keys_header.number_of_keys = 2
-    vlr.geo_keys = [GeoKeyEntryStruct(1024, 0, 1, 2), GeoKeyEntryStruct(2048, 0, 1, 4326)]
-    las.header.vlrs.append(vlr)
-    las.write(tmp_path / "latlon.las")
     with pytest.raises(ValueError, match="geographic"):
-        read(tmp_path / "latlon.las")
+        read(_las_with_geokeys(tmp_path, [(1024, 2), (2048, 4326)], "latlon.las"))
 
 
 def test_units_given(tmp_path):
