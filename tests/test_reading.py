@@ -104,15 +104,22 @@ _WKT1_GEOGRAPHIC = ('GEOGCS["WGS 84",DATUM["WGS_1984",SPHEROID["WGS 84",6378137,
                     'UNIT["degree",0.0174532925199433]]')
 
 
-def _las_with_wkt(tmp_path: Path, wkt: str, name: str = "crs.las") -> Path:
+def _las_with_vlr(tmp_path: Path, vlr, name: str) -> Path:
+    """The plain test cloud (also written as ``plain.las``) with a CRS record added."""
     import laspy
     from laspy.vlrs.known import WktCoordinateSystemVlr
 
     las = laspy.read(_cloud(50).write(tmp_path / "plain.las"))
-    las.header.vlrs.append(WktCoordinateSystemVlr(wkt))
-    las.header.global_encoding.wkt = True
+    las.header.vlrs.append(vlr)
+    las.header.global_encoding.wkt = isinstance(vlr, WktCoordinateSystemVlr)
     las.write(tmp_path / name)
     return tmp_path / name
+
+
+def _las_with_wkt(tmp_path: Path, wkt: str, name: str = "crs.las") -> Path:
+    from laspy.vlrs.known import WktCoordinateSystemVlr
+
+    return _las_with_vlr(tmp_path, WktCoordinateSystemVlr(wkt), name)
 
 
 def test_wkt_units():
@@ -164,17 +171,13 @@ def test_las_heights_in_feet_and_geographic(tmp_path):
 
 def _las_with_geokeys(tmp_path: Path, keys: list[tuple[int, int]], name: str) -> Path:
     """The plain test cloud with a GeoTIFF key directory of (key, value) pairs."""
-    import laspy
     from laspy.vlrs.geotiff import GeoKeyEntryStruct
     from laspy.vlrs.known import GeoKeyDirectoryVlr
 
-    las = laspy.read(_cloud(50).write(tmp_path / "plain.las"))
     vlr = GeoKeyDirectoryVlr()
     vlr.geo_keys_header.number_of_keys = len(keys)
     vlr.geo_keys = [GeoKeyEntryStruct(k, 0, 1, v) for k, v in keys]
-    las.header.vlrs.append(vlr)
-    las.write(tmp_path / name)
-    return tmp_path / name
+    return _las_with_vlr(tmp_path, vlr, name)
 
 
 def test_las_geokeys_in_feet(tmp_path):

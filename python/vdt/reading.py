@@ -266,7 +266,8 @@ def _crs_units(meta: dict[str, Any]) -> dict[str, Any] | None:
 def _to_metres(path: Path, pc: PointCloud, units: str | float | None, scale: float | None) -> None:
     """Scales ``pc`` to metres as :func:`read`'s ``units`` asks, or refuses
     a file whose CRS is in other units."""
-    crs = _crs_units(pc.meta)
+    # the units asked for win over the CRS's, which is then not parsed
+    crs = _crs_units(pc.meta) if scale is None else None
     pc.meta.pop("_geokeys", None)
     if scale is not None:
         if scale != 1.0:
@@ -275,7 +276,7 @@ def _to_metres(path: Path, pc: PointCloud, units: str | float | None, scale: flo
         return
     if crs is None:
         return
-    fix = ("reproject the file to a projected CRS in metres (e.g. its UTM zone, with PDAL or CloudCompare)")
+    fix = "reproject the file to a projected CRS in metres (e.g. its UTM zone, with PDAL or CloudCompare)"
     if crs["geographic"]:
         raise ValueError(f"{path}: its CRS is geographic: x and y are degrees of longitude and latitude, not metres; "
                          f"{fix}")
